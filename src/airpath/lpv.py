@@ -25,7 +25,10 @@ INPUT_NAMES = ("egr_pct", "vgt_pct", "fuel_mm3")
 
 @dataclass(frozen=True)
 class LocalModel:
-    """The frozen LPV model at one operating point. Shapes: A (2, 2), B (2, m), x_ss (2,), u_ss (m,)."""
+    """The frozen LPV model at one operating point.
+
+    Shapes: A (2, 2), B (2, m), x_ss (2,), u_ss (m,).
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -66,12 +69,21 @@ class LPVModel:
         ns, nf = self.speed_grid_rpm.size, self.fuel_grid_mm3.size
         for grid, label in ((self.speed_grid_rpm, "speed_rpm"), (self.fuel_grid_mm3, "fuel_mm3")):
             if grid.size < 2 or np.any(np.diff(grid) <= 0):
-                raise InputError(name or "LPV model", label, "a strictly increasing grid of >= 2 nodes")
+                raise InputError(
+                    name or "LPV model", label, "a strictly increasing grid of >= 2 nodes"
+                )
         m = self.B.shape[-1]
-        expect = {"A": (ns, nf, 2, 2), "B": (ns, nf, 2, m), "x_ss": (ns, nf, 2), "u_ss": (ns, nf, m)}
+        expect = {
+            "A": (ns, nf, 2, 2),
+            "B": (ns, nf, 2, m),
+            "x_ss": (ns, nf, 2),
+            "u_ss": (ns, nf, m),
+        }
         for key, shape in expect.items():
             if getattr(self, key).shape != shape:
-                raise InputError(name or "LPV model", key, f"shape {shape}", getattr(self, key).shape)
+                raise InputError(
+                    name or "LPV model", key, f"shape {shape}", getattr(self, key).shape
+                )
         # One stacked table lets a single weighted sum of four corners interpolate everything.
         self._stack = np.concatenate(
             [self.A.reshape(ns, nf, -1), self.B.reshape(ns, nf, -1), self.x_ss, self.u_ss], axis=2
@@ -97,9 +109,12 @@ class LPVModel:
         """All coefficients at rho as one flat vector [A (row-major), B, x_ss, u_ss]."""
         i, j, ts, tf = self._corners(speed_rpm, fuel_mm3)
         t = self._stack
-        return ((1 - ts) * (1 - tf)) * t[i, j] + (ts * (1 - tf)) * t[i + 1, j] + (
-            (1 - ts) * tf
-        ) * t[i, j + 1] + (ts * tf) * t[i + 1, j + 1]
+        return (
+            ((1 - ts) * (1 - tf)) * t[i, j]
+            + (ts * (1 - tf)) * t[i + 1, j]
+            + ((1 - ts) * tf) * t[i, j + 1]
+            + (ts * tf) * t[i + 1, j + 1]
+        )
 
     def at(self, speed_rpm: float, fuel_mm3: float) -> LocalModel:
         """The interpolated model at (speed [rpm], fuel [mm^3/stroke])."""
@@ -136,10 +151,20 @@ class LPVModel:
         for i, s in enumerate(self.speed_grid_rpm):
             for j, f in enumerate(self.fuel_grid_mm3):
                 row = {"speed_rpm": s, "fuel_mm3": f}
-                row.update(zip(coefficient_columns(m), np.concatenate(
-                    [self.A[i, j].ravel(), self.B[i, j].ravel()]), strict=True))
-                row.update(zip(steady_state_columns(m), np.concatenate(
-                    [self.x_ss[i, j], self.u_ss[i, j]]), strict=True))
+                row.update(
+                    zip(
+                        coefficient_columns(m),
+                        np.concatenate([self.A[i, j].ravel(), self.B[i, j].ravel()]),
+                        strict=True,
+                    )
+                )
+                row.update(
+                    zip(
+                        steady_state_columns(m),
+                        np.concatenate([self.x_ss[i, j], self.u_ss[i, j]]),
+                        strict=True,
+                    )
+                )
                 rows.append(row)
         return pd.DataFrame(rows)
 
@@ -158,8 +183,11 @@ class LPVModel:
         fuels = np.unique(df["fuel_mm3"].to_numpy(float))
         if len(df) != speeds.size * fuels.size or df.duplicated(["speed_rpm", "fuel_mm3"]).any():
             raise InputError(
-                source, "speed_rpm/fuel_mm3", f"one row per node of a full {speeds.size} x "
-                f"{fuels.size} grid", f"{len(df)} rows")
+                source,
+                "speed_rpm/fuel_mm3",
+                f"one row per node of a full {speeds.size} x {fuels.size} grid",
+                f"{len(df)} rows",
+            )
         d = df.sort_values(["speed_rpm", "fuel_mm3"])
         ns, nf = speeds.size, fuels.size
         A = d[coefficient_columns(m)[:4]].to_numpy(float).reshape(ns, nf, 2, 2)

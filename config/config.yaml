@@ -1,0 +1,68 @@
+# The full study: 11 x 9 operating points, 600 s cycle windows, N = 50 at 20 ms.
+# Every value is checked against workflow/schemas/config.schema.yaml before any job runs.
+
+engine:
+  parameters_file: resources/engine/parameters.csv  # published Wahlstrom-Eriksson set (13 L)
+  displacement_l: 4.5          # rescaled engine (design note: plant-model.md)
+  n_cyl: 4
+  rated_speed_rpm: 2800
+  idle_speed_rpm: 800
+  governor_cutoff_rpm: 3000    # full-load torque falls linearly to zero above the grid
+  fuel_density_mg_per_mm3: 0.83
+  thermal:                     # wall-temperature model (Case I algebraic, Case II states)
+    UA_e_W_per_K: 104.6
+    UA_o_W_per_K: 41.8
+    C_e_J_per_K: 3500.0
+    T_cool_K: 363.0
+    beta: 0.15
+    R_cyl_K_per_W: 0.003
+    g_cyl: 0.3
+    tau_cyl_s: 10.0
+  overrides: {}                # any engine parameter by name (SI), after rescaling
+
+numerics:
+  dt_control_s: 0.02           # controller and identification sample period
+  substeps: 4                  # RK4 steps per period (5 ms)
+
+grid:
+  speed_rpm: [800, 1000, 1200, 1400, 1600, 1800, 2000, 2200, 2400, 2600, 2800]
+  fuel_mm3: [10, 20, 30, 40, 50, 60, 70, 80, 90]
+
+setpoints:
+  x_egr_low_speed_low_fuel: 0.15
+  x_egr_low_speed_high_fuel: 0.02
+  x_egr_high_speed_low_fuel: 0.25
+  x_egr_high_speed_high_fuel: 0.05
+  lambda_min: 1.3
+  vgt_closed_low_speed_low_fuel_pct: 70.0
+  vgt_closed_low_speed_high_fuel_pct: 90.0
+  vgt_closed_high_speed_low_fuel_pct: 50.0
+  vgt_closed_high_speed_high_fuel_pct: 65.0
+  egr_min_pct: 2.0
+  egr_max_pct: 50.0
+  vgt_min_pct: 5.0
+  vgt_max_pct: 92.0
+
+step_comparison:               # the study's Figs. 2-3 on this engine
+  speed_rpm: 2000
+  fuel_mm3: 40
+  duration_s: 440
+  schedule:                    # offsets from the start point (its feed-forward) from t_s on
+    - {t_s: 10, delta_u_egr_pct: 10}
+    - {t_s: 20, delta_u_vgt_pct: 10}
+    - {t_s: 30, delta_u_egr_pct: 0, delta_u_vgt_pct: 0}
+    - {t_s: 40, delta_fuel_mm3: 20}
+    - {t_s: 240, delta_fuel_mm3: 20, delta_speed_rpm: 400}
+
+cycles:                        # name -> normalized table (time_s,speed_pct,torque_pct)
+  whtc:
+    file: resources/cycles/whtc.csv
+    regulation: whtc
+  # The US heavy-duty FTP table is not shipped (no faithful copy exists here). To add it:
+  # ftp:
+  #   file: /path/to/ftp_hd_transient.csv
+  #   regulation: ftp
+
+cycle_options:
+  motoring: minus_40pct        # minus_40pct | idle_to_n_hi (motoring torque; the fuel of
+                               # overrun and motoring points is the grid's lowest fuel)

@@ -1,0 +1,64 @@
+"""Semantic checks of a study configuration, beyond what the JSON schema can say.
+
+The workflow validates the config against ``workflow/schemas/config.schema.yaml`` (types,
+ranges, unknown keys) and then calls ``check_config``, so a bad value stops the run before any
+job starts, with a message naming the field.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from airpath.errors import InputError
+
+
+def _increasing(values, source: str, field: str) -> None:
+    a = np.asarray(values, dtype=float)
+    bad = np.nonzero(np.diff(a) <= 0)[0]
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise InputError(source, f"{field}[{i}]", f"strictly increasing values "
+                         f"(after {a[i - 1]:g})", float(a[i]))
+
+
+def check_config(config: dict, source: str = "config", base_dir: str | Path = ".") -> None:
+    """Raise InputError on the first inconsistent value (field named as a dotted path)."""
+    base = Path(base_dir)
+    grid = config["grid"]
+    _increasing(grid["speed_rpm"], source, "grid.speed_rpm")
+    _increasing(grid["fuel_mm3"], source, "grid.fuel_mm3")
+    s_lo, s_hi = grid["speed_rpm"][0], grid["speed_rpm"][-1]
+    f_lo, f_hi = grid["fuel_mm3"][0], grid["fuel_mm3"][-1]
+    eng = config["engine"]
+    if not s_lo <= eng["idle_speed_rpm"] < s_hi:
+        raise InputError(source, "engine.idle_speed_rpm",
+                         f"a speed inside grid.speed_rpm [{s_lo:g}, {s_hi:g})",
+                         eng["idle_speed_rpm"])
+    if eng["governor_cutoff_rpm"] <= s_hi:
+        raise InputError(source, "engine.governor_cutoff_rpm",
+                         f"a speed above the grid's highest speed {s_hi:g}",
+                         eng["governor_cutoff_rpm"])
+    if not (base / eng["parameters_file"]).is_file():
+        raise InputError(source, "engine.parameters_file", "an existing file",
+                         eng["parameters_file"])
+    sp = config["setpoints"]
+    for lo, hi in (("egr_min_pct", "egr_max_pct"), ("vgt_min_pct", "vgt_max_pct")):
+        if lo in sp and hi in sp and sp[lo] >= sp[hi]:
+            raise InputError(source, f"setpoints.{lo}", f"a value below setpoints.{hi} "
+                             f"({sp[hi]:g})", sp[lo])
+    step = config["step_comparison"]
+    if not (s_lo <= step["speed_rpm"] <= s_hi and f_lo <= step["fuel_mm3"] <= f_hi):
+        raise InputError(source, "step_comparison.speed_rpm/fuel_mm3",
+                         "an operating point inside the grid", (step["speed_rpm"],
+                                                                step["fuel_mm3"]))
+    times = [e["t_s"] for e in step["schedule"]]
+    _increasing(times, source, "step_comparison.schedule.t_s")
+    if times and times[-1] >= step["duration_s"]:
+        raise InputError(source, "step_comparison.schedule.t_s",
+                         f"times before duration_s ({step['duration_s']:g})", times[-1])
+    for name, cyc in config["cycles"].items():
+        if not (base / cyc["file"]).is_file():
+            raise InputError(source, f"cycles.{name}.file", "an existing cycle table",
+                             cyc["file"])

@@ -1,0 +1,100 @@
+"""Full-load curve, fuel map fuel_mm3(speed, torque) and set-point look-up along a trajectory.
+
+All three come from the steady-state table of the set-point maps (one row per grid point with
+speed_rpm, fuel_mm3, torque_nm, p_im_bar, x_egr, u_egr_pct, u_vgt_pct):
+- the full-load torque at a grid speed is the torque at the highest fuel of the grid; above the
+  highest grid speed a governor line takes it to zero at ``governor_cutoff_rpm``;
+- the fuel map inverts torque(fuel) at each grid speed (torque rises strictly with fuel) and
+  interpolates linearly in speed; torques below the minimum-fuel torque (motoring, or overrun)
+  get the grid's minimum fuel, since the air-path maps end there;
+- set-points and feed-forward are bilinear in (speed, fuel), clamped at the grid edge, like the
+  study's look-up tables.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy.interpolate import RegularGridInterpolator
+
+from airpath.engine.cycles import FullLoadCurve
+from airpath.errors import InputError
+
+MAP_COLUMNS = ("p_im_bar", "x_egr", "u_egr_pct", "u_vgt_pct")
+
+
+class OperatingMaps:
+    """Look-up tables on the (speed [rpm], fuel [mm^3/stroke]) grid of the steady-state table."""
+
+    def __init__(self, table: pd.DataFrame, source: str = "steady-state table"):
+        need = ["speed_rpm", "fuel_mm3", "torque_nm", *MAP_COLUMNS]
+        missing = [c for c in need if c not in table.columns]
+        if missing:
+            raise InputError(source, missing[0], "column present", "missing")
+        t = table.sort_values(["speed_rpm", "fuel_mm3"])
+        self.speed_grid_rpm = np.unique(t["speed_rpm"].to_numpy(float))
+        self.fuel_grid_mm3 = np.unique(t["fuel_mm3"].to_numpy(float))
+        ns, nf = self.speed_grid_rpm.size, self.fuel_grid_mm3.size
+        if len(t) != ns * nf:
+            raise InputError(source, "speed_rpm/fuel_mm3", f"a full {ns} x {nf} grid", len(t))
+        self.tables = {c: t[c].to_numpy(float).reshape(ns, nf) for c in need[2:]}
+        self.torque_nm = self.tables["torque_nm"]
+        if np.any(np.diff(self.torque_nm, axis=1) <= 0):
+            raise InputError(source, "torque_nm", "torque rising strictly with fuel at every speed")
+        self._interp = {
+            c: RegularGridInterpolator((self.speed_grid_rpm, self.fuel_grid_mm3), self.tables[c])
+            for c in MAP_COLUMNS
+        }
+
+    def _clamp(self, speed_rpm, fuel_mm3):
+        s = np.clip(np.asarray(speed_rpm, float), self.speed_grid_rpm[0], self.speed_grid_rpm[-1])
+        f = np.clip(np.asarray(fuel_mm3, float), self.fuel_grid_mm3[0], self.fuel_grid_mm3[-1])
+        return np.stack(np.broadcast_arrays(s, f), axis=-1)
+
+    def lookup(self, speed_rpm, fuel_mm3) -> dict[str, np.ndarray]:
+        """Set-points (p_im_bar, x_egr) and feed-forward (u_egr_pct, u_vgt_pct % closed)."""
+        pts = self._clamp(speed_rpm, fuel_mm3)
+        return {c: self._interp[c](pts) for c in MAP_COLUMNS}
+
+    def full_load_curve(self, idle_speed_rpm: float, governor_cutoff_rpm: float) -> FullLoadCurve:
+        """Full-load torque at the grid speeds (highest fuel), plus the governor line to zero."""
+        if governor_cutoff_rpm <= self.speed_grid_rpm[-1]:
+            raise InputError("config: engine", "governor_cutoff_rpm",
+                             f"a speed above the grid's highest {self.speed_grid_rpm[-1]:g} rpm",
+                             governor_cutoff_rpm)
+        if not self.speed_grid_rpm[0] <= idle_speed_rpm < self.speed_grid_rpm[-1]:
+            raise InputError("config: engine", "idle_speed_rpm",
+                             f"a speed inside the grid [{self.speed_grid_rpm[0]:g}, "
+                             f"{self.speed_grid_rpm[-1]:g}] rpm", idle_speed_rpm)
+        speeds = np.append(self.speed_grid_rpm, governor_cutoff_rpm)
+        torque = np.append(self.torque_nm[:, -1], 0.0)
+        return FullLoadCurve(speed_rpm=speeds, torque_max_nm=torque, n_idle_rpm=idle_speed_rpm,
+                             source="engine full-load curve")
+
+    def fuel_mm3(self, speed_rpm, torque_nm) -> np.ndarray:
+        """Fuel [mm^3/stroke] that gives torque [N m] at speed [rpm] at the set-point maps'
+        steady state; clamped to the grid's fuel range."""
+        s = np.clip(np.asarray(speed_rpm, float), self.speed_grid_rpm[0], self.speed_grid_rpm[-1])
+        tq = np.asarray(torque_nm, float)
+        s, tq = np.broadcast_arrays(s, tq)
+        per_speed = np.stack([np.interp(tq, self.torque_nm[i], self.fuel_grid_mm3)
+                              for i in range(self.speed_grid_rpm.size)], axis=-1)
+        i = np.clip(np.searchsorted(self.speed_grid_rpm, s, side="right") - 1, 0,
+                    self.speed_grid_rpm.size - 2)
+        w = (s - self.speed_grid_rpm[i]) / (self.speed_grid_rpm[i + 1] - self.speed_grid_rpm[i])
+        lo = np.take_along_axis(per_speed, i[..., None], axis=-1)[..., 0]
+        hi = np.take_along_axis(per_speed, (i + 1)[..., None], axis=-1)[..., 0]
+        return (1 - w) * lo + w * hi
+
+
+def cycle_trajectory(maps: OperatingMaps, trace: pd.DataFrame) -> pd.DataFrame:
+    """Add fuel, set-points and feed-forward to a resampled cycle trace (t_s, speed_rpm,
+    torque_nm, motoring): the operating points the closed loop and the validation run along."""
+    out = trace.copy()
+    out["fuel_mm3"] = maps.fuel_mm3(trace["speed_rpm"], trace["torque_nm"])
+    look = maps.lookup(out["speed_rpm"], out["fuel_mm3"])
+    out["p_im_trg_bar"] = look["p_im_bar"]
+    out["x_egr_trg"] = look["x_egr"]
+    out["u_egr_ff_pct"] = look["u_egr_pct"]
+    out["u_vgt_ff_pct"] = look["u_vgt_pct"]
+    return out

@@ -1,0 +1,105 @@
+"""Error statistics: per-point one-step / free-run MAE and the study's Table I.
+
+State columns are airpath.lpv.STATE_NAMES = (p_im_bar, x_egr); x arrays are (n, 2) in bar and
+[-], inputs (n, m) in % and mm^3/stroke.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from airpath.errors import InputError
+from airpath.ident.simulate import free_run, one_step
+from airpath.lpv import STATE_NAMES
+
+TABLE_COLUMNS = [
+    "cycle",
+    "model",
+    "mean_abs_err_p_im_bar",
+    "mean_abs_err_x_egr",
+    "std_abs_err_p_im_bar",
+    "std_abs_err_x_egr",
+    "change_mean_abs_err_p_im_pct",
+    "change_mean_abs_err_x_egr_pct",
+    "change_std_abs_err_p_im_pct",
+    "change_std_abs_err_x_egr_pct",
+]
+
+
+def point_errors(A, B, x_ss, u_ss, x, u, prefix: str = "") -> dict[str, float]:
+    """One-step and free-run mean absolute errors of the local model on one series.
+
+    x (n, 2) measured states, u (n, m) inputs, x_ss (2,), u_ss (m,), A (2, 2), B (2, m).
+    One-step: x_hat[k+1] = x_ss + A (x[k] - x_ss) + B (u[k] - u_ss) from the measured x[k].
+    Free run: the same recursion fed with its own x_hat, started at x_hat[0] = x[0].
+    Both averaged over k = 1..n-1 (sample 0 is the given initial state). Keys:
+    ``{prefix}onestep_mae_p_im_bar``, ``..._x_egr``, ``{prefix}freerun_mae_p_im_bar``, ...
+    """
+    x = np.asarray(x, dtype=float)
+    dx = x - np.asarray(x_ss, dtype=float)
+    du = np.asarray(u, dtype=float) - np.asarray(u_ss, dtype=float)
+    out = {}
+    preds = (("onestep", one_step(A, B, dx, du)), ("freerun", free_run(A, B, dx[0], du)))
+    for kind, pred in preds:
+        mae = np.mean(np.abs(pred[1:] - dx[1:]), axis=0)
+        for name, v in zip(STATE_NAMES, mae, strict=True):
+            out[f"{prefix}{kind}_mae_{name}"] = float(v)
+    return out
+
+
+def error_table(
+    cycle: str, plant_x, predictions: dict, reference: str = "A", ddof: int = 1
+) -> pd.DataFrame:
+    """Table I of the study: mean and std of |prediction - plant| per model and state.
+
+    plant_x (n, 2) plant states [bar, -]; predictions {model name: (n, 2)} on the same samples.
+    e = |x_model - x_plant| over all n samples; mean = e.mean(), std = e.std(ddof=ddof)
+    (default ddof=1, the sample std, as MATLAB's std). change_* = 100 (stat - stat_ref) /
+    stat_ref against the reference model (negative = smaller error than the reference; the
+    reference row is 0; inf/NaN if the reference statistic is 0). One row per model, the
+    reference first, then in dict order.
+    """
+    src = f"error table {cycle}"
+    plant = np.asarray(plant_x, dtype=float)
+    if plant.ndim != 2 or plant.shape[1] != 2:
+        raise InputError(src, "plant_x", "shape (n, 2)", plant.shape)
+    if not np.all(np.isfinite(plant)):
+        raise InputError(src, "plant_x", "finite values", "NaN/inf")
+    if reference not in predictions:
+        raise InputError(
+            src,
+            "predictions",
+            f"a prediction for reference model {reference!r}",
+            sorted(predictions),
+        )
+    stats = {}
+    for name in [reference] + [k for k in predictions if k != reference]:
+        pred = np.asarray(predictions[name], dtype=float)
+        if pred.shape != plant.shape:
+            raise InputError(src, f"predictions[{name!r}]", f"shape {plant.shape}", pred.shape)
+        if not np.all(np.isfinite(pred)):
+            raise InputError(src, f"predictions[{name!r}]", "finite values", "NaN/inf")
+        e = np.abs(pred - plant)
+        stats[name] = (e.mean(axis=0), e.std(axis=0, ddof=ddof))
+    ref_mean, ref_std = stats[reference]
+    rows = []
+    for name, (mean, std) in stats.items():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dmean = 100.0 * (mean - ref_mean) / ref_mean
+            dstd = 100.0 * (std - ref_std) / ref_std
+        rows.append(
+            {
+                "cycle": cycle,
+                "model": name,
+                "mean_abs_err_p_im_bar": mean[0],
+                "mean_abs_err_x_egr": mean[1],
+                "std_abs_err_p_im_bar": std[0],
+                "std_abs_err_x_egr": std[1],
+                "change_mean_abs_err_p_im_pct": dmean[0],
+                "change_mean_abs_err_x_egr_pct": dmean[1],
+                "change_std_abs_err_p_im_pct": dstd[0],
+                "change_std_abs_err_x_egr_pct": dstd[1],
+            }
+        )
+    return pd.DataFrame(rows, columns=TABLE_COLUMNS)

@@ -1,0 +1,253 @@
+"""Configuration of the rate-based LPV MPC: horizon, bounds, slack, OSQP settings and weights.
+
+Units at this edge: x = (p_im [bar], x_egr [-]), u = (EGR [% open], VGT [% closed]).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+from airpath.errors import InputError
+
+# Real-time defaults, chosen by benchmarks/mpc_step.py on this machine (see the module report):
+# tolerances are on the internally scaled problem (states and inputs scaled to their bound
+# ranges), so 1e-3 is about 0.1 % of an input range; a termination check every 5 iterations costs
+# less than the iterations it saves; the cap bounds the worst case well inside the 20 ms period.
+DEFAULT_OSQP: dict[str, Any] = {
+    "eps_abs": 1e-3,
+    "eps_rel": 1e-3,
+    "max_iter": 200,
+    "check_termination": 5,
+    "polishing": False,
+    "warm_starting": True,
+    "adaptive_rho": True,
+    "adaptive_rho_interval": 25,
+    "verbose": False,
+    "scaling": 0,
+    "rho": 0.1,
+    "alpha": 1.6,
+    "time_limit": 0.01,
+}
+_OSQP_KEYS = set(DEFAULT_OSQP) | {
+    "sigma", "eps_prim_inf", "eps_dual_inf", "scaled_termination", "adaptive_rho_fraction",
+    "adaptive_rho_tolerance", "delta", "polish_refine_iter", "rho_is_vec", "check_dualgap",
+}
+WARM_START_MODES = ("shift", "previous", "none")
+SOURCE = "config mpc"
+
+
+def _pair(value, name: str, allow_none: bool = False, sign: float = 0.0) -> tuple[float, float]:
+    """A length-2 tuple of floats; None entries become +/-inf when allowed (sign picks which)."""
+    try:
+        vals = list(value)
+    except TypeError:
+        raise InputError(SOURCE, name, "a list of 2 numbers", value) from None
+    if len(vals) != 2:
+        raise InputError(SOURCE, name, "a list of 2 numbers", value)
+    out = []
+    for v in vals:
+        if v is None and allow_none:
+            out.append(sign * math.inf)
+            continue
+        try:
+            f = float(v)
+        except (TypeError, ValueError):
+            raise InputError(SOURCE, name, "a list of 2 numbers", value) from None
+        if math.isnan(f) or (math.isinf(f) and not allow_none):
+            raise InputError(SOURCE, name, "finite numbers", value)
+        out.append(f)
+    return (out[0], out[1])
+
+
+@dataclass(frozen=True)
+class MPCWeights:
+    """Diagonal weights of the study's cost (its Q_e and R; the dx block of Q_ext is 0).
+
+    q_p_im [1/bar^2], q_x_egr [1/(-)^2] weight the tracking error e = x - r; r_egr, r_vgt
+    [1/%^2] weight the input moves du.
+    """
+
+    q_p_im: float = 1.0
+    q_x_egr: float = 10.0
+    r_egr: float = 1e-4
+    r_vgt: float = 1e-4
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise InputError("MPC weights", f.name, "a number", v) from None
+            ok = v > 0 if f.name.startswith("r_") else v >= 0
+            if not ok or not math.isfinite(v):
+                rel = "> 0" if f.name.startswith("r_") else ">= 0"
+                raise InputError("MPC weights", f.name, f"a finite number {rel}", v)
+            object.__setattr__(self, f.name, v)
+
+    @property
+    def Q_e(self) -> np.ndarray:
+        """(2, 2) diagonal error weight."""
+        return np.diag([self.q_p_im, self.q_x_egr])
+
+    @property
+    def R(self) -> np.ndarray:
+        """(2, 2) diagonal move weight."""
+        return np.diag([self.r_egr, self.r_vgt])
+
+    def as_array(self) -> np.ndarray:
+        """[q_p_im, q_x_egr, r_egr, r_vgt]."""
+        return np.array([self.q_p_im, self.q_x_egr, self.r_egr, self.r_vgt])
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "MPC weights") -> MPCWeights:
+        if not isinstance(d, dict):
+            raise InputError(source, "weights", "a mapping", d)
+        known = {f.name for f in fields(cls)}
+        for k in d:
+            if k not in known:
+                raise InputError(source, k, f"one of {sorted(known)}", "unknown key")
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Everything the controller needs besides the model and the weights.
+
+    horizon: N steps of dt_s [s] (the LPV model's sample time). x_min/x_max (2,) soft state
+    bounds [bar, -] (None = unbounded); u_min/u_max (2,) hard input bounds [%]. slack_weight:
+    mu of the quadratic slack cost mu * eps' eps (scalar or per state); slack_linear_weight: an
+    optional exact-penalty term on sum(eps) (0 in the study). osqp: OSQP settings merged over
+    DEFAULT_OSQP. model_refresh_tol: refresh A, B and the terminal cost only when rho has moved
+    by more than this fraction of a grid cell on either axis since the last refresh (0 = every
+    step). warm_start: "shift" (previous solution moved one stage), "previous" (OSQP's own) or
+    "none". accept_inaccurate: treat OSQP's "solved inaccurate" as solved. active_tol: a bound
+    counts as active within this fraction of its range.
+    """
+
+    horizon: int = 50
+    dt_s: float = 0.02
+    x_min: tuple[float, float] = (0.9, 0.0)
+    x_max: tuple[float, float] = (3.6, 0.5)
+    u_min: tuple[float, float] = (0.0, 0.0)
+    u_max: tuple[float, float] = (100.0, 100.0)
+    slack_weight: float | tuple[float, float] = 1e4
+    slack_linear_weight: float = 0.0
+    osqp: dict = field(default_factory=dict)
+    model_refresh_tol: float = 0.0
+    warm_start: str = "shift"
+    accept_inaccurate: bool = False
+    active_tol: float = 1e-3
+
+    def __post_init__(self):
+        try:
+            n = self.horizon
+            if isinstance(n, bool) or int(n) != n:
+                raise ValueError
+            n = int(n)
+        except (TypeError, ValueError):
+            raise InputError(SOURCE, "horizon", "an integer >= 2", self.horizon) from None
+        if n < 2:
+            raise InputError(SOURCE, "horizon", "an integer >= 2", self.horizon)
+        object.__setattr__(self, "horizon", n)
+        dt = _num(self.dt_s, "dt_s")
+        if not dt > 0:
+            raise InputError(SOURCE, "dt_s", "a number > 0", self.dt_s)
+        object.__setattr__(self, "dt_s", dt)
+        x_min = _pair(self.x_min, "x_min", allow_none=True, sign=-1.0)
+        x_max = _pair(self.x_max, "x_max", allow_none=True, sign=1.0)
+        u_min = _pair(self.u_min, "u_min")
+        u_max = _pair(self.u_max, "u_max")
+        for lo, hi, name in ((x_min, x_max, "x_max"), (u_min, u_max, "u_max")):
+            for i in range(2):
+                if not hi[i] > lo[i]:
+                    raise InputError(SOURCE, name, f"{name[0]}_max > {name[0]}_min entrywise",
+                                     {"min": lo, "max": hi})
+        for name, val in (("x_min", x_min), ("x_max", x_max), ("u_min", u_min), ("u_max", u_max)):
+            object.__setattr__(self, name, val)
+        sw = self.slack_weight
+        sw = _pair(sw, "slack_weight") if np.ndim(sw) else (_num(sw, "slack_weight"),) * 2
+        if min(sw) <= 0:
+            raise InputError(SOURCE, "slack_weight", "numbers > 0", self.slack_weight)
+        object.__setattr__(self, "slack_weight", sw)
+        lin = _num(self.slack_linear_weight, "slack_linear_weight")
+        if lin < 0:
+            raise InputError(SOURCE, "slack_linear_weight", "a number >= 0", lin)
+        object.__setattr__(self, "slack_linear_weight", lin)
+        tol = _num(self.model_refresh_tol, "model_refresh_tol")
+        if tol < 0:
+            raise InputError(SOURCE, "model_refresh_tol", "a number >= 0", tol)
+        object.__setattr__(self, "model_refresh_tol", tol)
+        at = _num(self.active_tol, "active_tol")
+        if not 0 < at < 1:
+            raise InputError(SOURCE, "active_tol", "a number in (0, 1)", at)
+        object.__setattr__(self, "active_tol", at)
+        if self.warm_start not in WARM_START_MODES:
+            raise InputError(SOURCE, "warm_start", f"one of {WARM_START_MODES}", self.warm_start)
+        if not isinstance(self.accept_inaccurate, bool):
+            raise InputError(SOURCE, "accept_inaccurate", "true or false", self.accept_inaccurate)
+        object.__setattr__(self, "osqp", _osqp_settings(self.osqp))
+
+    @property
+    def osqp_settings(self) -> dict[str, Any]:
+        """DEFAULT_OSQP updated with the user's settings."""
+        return {**DEFAULT_OSQP, **self.osqp}
+
+    def with_osqp(self, **settings) -> MPCConfig:
+        """A copy with some OSQP settings changed."""
+        return replace(self, osqp={**self.osqp, **settings})
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = SOURCE) -> MPCConfig:
+        """From a plain config mapping (the workflow's section `mpc`); unknown keys are errors.
+
+        A nested `weights` mapping is not part of MPCConfig: read it with MPCWeights.from_dict.
+        """
+        if not isinstance(d, dict):
+            raise InputError(source, "mpc", "a mapping", type(d).__name__)
+        known = {f.name for f in fields(cls)}
+        for k in d:
+            if k not in known and k != "weights":
+                raise InputError(source, k, f"one of {sorted(known)}", "unknown key")
+        return cls(**{k: v for k, v in d.items() if k != "weights"})
+
+
+def _num(v, name: str) -> float:
+    if isinstance(v, bool):
+        raise InputError(SOURCE, name, "a number", v)
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise InputError(SOURCE, name, "a number", v) from None
+    if not math.isfinite(f):
+        raise InputError(SOURCE, name, "a finite number", v)
+    return f
+
+
+def _osqp_settings(d) -> dict[str, Any]:
+    if d is None:
+        return {}
+    if not isinstance(d, dict):
+        raise InputError(SOURCE, "osqp", "a mapping of OSQP settings", d)
+    out = dict(d)
+    for k, v in out.items():
+        if k not in _OSQP_KEYS:
+            raise InputError(SOURCE, f"osqp.{k}", f"one of {sorted(_OSQP_KEYS)}", "unknown key")
+        if k in ("max_iter", "check_termination", "adaptive_rho_interval", "scaling",
+                 "polish_refine_iter"):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0 or (
+                    k == "max_iter" and v < 1):
+                raise InputError(SOURCE, f"osqp.{k}", "a non-negative integer (max_iter >= 1)", v)
+        elif k in ("polishing", "warm_starting", "adaptive_rho", "verbose", "rho_is_vec",
+                   "scaled_termination", "check_dualgap"):
+            if not isinstance(v, bool | int | np.integer):
+                raise InputError(SOURCE, f"osqp.{k}", "true or false", v)
+        else:
+            f = _num(v, f"osqp.{k}")
+            if f <= 0:
+                raise InputError(SOURCE, f"osqp.{k}", "a number > 0", v)
+    return out

@@ -1,0 +1,205 @@
+"""Metrics of one closed-loop step response (one output, one step).
+
+Definitions (all times measured from the step instant t_step; S = y_ref - y0 the step):
+
+* y0, the initial value: the response at the step instant (the first sample with t >= t_step,
+  which a causal loop cannot have moved yet), averaged with earlier samples over
+  ``pre_window_s``; or given explicitly (e.g. the old target).
+* progress p(t) = (y(t) - y0) / S: 0 before the step, 1 at the reference. Rising and falling
+  steps are thus handled alike. The reference y_ref is the target y1 (default) or the measured
+  final value (``reference="final"``).
+* t90_first_s: first time p reaches 0.9. t90_s (the robust variant, used by the search): the
+  time after which p stays >= 0.9 until the end of the record. Both are linearly interpolated
+  between samples; both are ``inf`` if the record ends without the response being at or beyond
+  90 % (``reached`` False); ``window_s`` and ``max_progress`` then say how far it got.
+* overshoot_pct: largest excursion beyond the target after the step in % of |S| (for a falling
+  step the undershoot below the target), 0 if the target is never passed.
+  undershoot_pct: largest wrong-way excursion beyond y0 in % of |S| (information only).
+* steady_state_error: mean of y over the last ``final_window_s`` minus the target y1 [output
+  units]; steady_state_error_pct: the same in % of |S|, sign kept (positive = above target).
+* tracking_mae: mean |y - y_desired| over the samples from the step on [output units], with
+  y_desired = G(z) * target (a :class:`DesiredResponse`) or a given array;
+  tracking_mae_norm = tracking_mae / |S| [-].
+
+Zero-size steps (|y1 - y0| <= min_step) give status "zero_step" and NaN metrics (no division by
+zero; the search skips them); a response with NaN/inf gives status "nonfinite" (the search
+treats it as the worst case). Noise: ``smooth_samples`` applies a centred moving average before
+t90 and overshoot are taken (peaks of raw noise would otherwise count as overshoot).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+from airpath.errors import InputError
+from airpath.tuning.response import DesiredResponse, check_time_vector
+
+STATUS_OK = "ok"
+STATUS_ZERO_STEP = "zero_step"
+STATUS_NONFINITE = "nonfinite"
+
+RESPONSE_FRACTION = 0.9  # the study's "90 percentile response time"
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Metrics of one step response; see the module docstring for the definitions."""
+
+    status: str
+    y0: float
+    y1: float
+    step_size: float  # y_ref - y0 [output units]
+    t90_s: float  # settled (robust) 90 % response time [s], inf if not reached
+    t90_first_s: float  # first 90 % crossing [s], inf if never
+    reached: bool
+    max_progress: float  # max of (y - y0)/S after the step [-]
+    overshoot_pct: float
+    undershoot_pct: float
+    steady_state_error: float
+    steady_state_error_pct: float
+    tracking_mae: float  # NaN when no desired response was given
+    tracking_mae_norm: float
+    window_s: float  # record length after the step [s]
+
+    @property
+    def valid(self) -> bool:
+        return self.status == STATUS_OK
+
+    @property
+    def direction(self) -> int:
+        """+1 rising, -1 falling, 0 zero-size or invalid."""
+        if not self.valid:
+            return 0
+        return 1 if self.step_size > 0 else -1
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _invalid(status: str, y0: float, y1: float, window_s: float) -> StepMetrics:
+    nan = math.nan
+    return StepMetrics(status, y0, y1, y1 - y0, nan, nan, False, nan, nan, nan, nan, nan, nan,
+                       nan, window_s)
+
+
+def _crossing_time(t: np.ndarray, p: np.ndarray, k: int, t_step: float) -> float:
+    """Interpolated time of the up-crossing of 0.9 that ends at sample k, relative to t_step."""
+    if k == 0 or p[k - 1] >= p[k]:
+        return max(float(t[k]) - t_step, 0.0)
+    frac = (RESPONSE_FRACTION - p[k - 1]) / (p[k] - p[k - 1])
+    tc = t[k - 1] + min(max(frac, 0.0), 1.0) * (t[k] - t[k - 1])
+    return max(float(tc) - t_step, 0.0)
+
+
+def step_metrics(
+    t_s,
+    y,
+    y1: float,
+    *,
+    t_step_s: float = 0.0,
+    y0: float | None = None,
+    desired: DesiredResponse | None = None,
+    y_desired=None,
+    reference: str = "target",
+    pre_window_s: float = 0.0,
+    final_window_s: float = 0.1,
+    smooth_samples: int = 1,
+    min_step: float | None = None,
+) -> StepMetrics:
+    """Metrics of the response y (n,) at times t_s (n,) [s] to a target step to y1 at t_step_s.
+
+    desired: G(z) giving y_desired = G(z) * target (target y0 -> y1 at t_step_s; requires the
+    spacing of t_s to be desired.dt_s); or y_desired (n,) directly. min_step [output units]:
+    steps with |y1 - y0| <= min_step are "zero_step" (default 1e-9 * max(1, |y0|, |y1|)).
+    """
+    t = check_time_vector(t_s)
+    yv = np.asarray(y, dtype=float)
+    if yv.shape != t.shape:
+        raise InputError("step response", "y", f"shape {t.shape} like t_s", yv.shape)
+    if reference not in ("target", "final"):
+        raise InputError("step response", "reference", "'target' or 'final'", reference)
+    if smooth_samples < 1:
+        raise InputError("step response", "smooth_samples", "an integer >= 1", smooth_samples)
+    t_step = float(t_step_s)
+    post = t >= t_step - 1e-9 * (t[1] - t[0])
+    if not post.any():
+        raise InputError("step response", "t_step_s", "a time within the record", t_step_s)
+    k_step = int(np.argmax(post))
+    window_s = float(t[-1] - t_step)
+    y1 = float(y1)
+
+    if not np.all(np.isfinite(yv)):
+        y0_val = float(y0) if y0 is not None else math.nan
+        return _invalid(STATUS_NONFINITE, y0_val, y1, window_s)
+
+    ys = uniform_filter1d(yv, int(smooth_samples), mode="nearest") if smooth_samples > 1 else yv
+    if y0 is None:
+        pre = (t >= t_step - float(pre_window_s) - 1e-12) & (np.arange(t.size) <= k_step)
+        y0_val = float(ys[pre].mean())
+    else:
+        y0_val = float(y0)
+    tol = 1e-9 * max(1.0, abs(y0_val), abs(y1)) if min_step is None else float(min_step)
+    if abs(y1 - y0_val) <= tol:
+        return _invalid(STATUS_ZERO_STEP, y0_val, y1, window_s)
+
+    final = t >= t[-1] - float(final_window_s) - 1e-12
+    final = final & post
+    y_final = float(yv[final].mean())
+    y_ref = y1 if reference == "target" else y_final
+    S = y_ref - y0_val
+    if abs(S) <= tol:  # only possible for reference="final": the loop did not move
+        return _invalid(STATUS_ZERO_STEP, y0_val, y1, window_s)
+
+    tp, pp = t[post], (ys[post] - y0_val) / S
+    above = pp >= RESPONSE_FRACTION
+    if above.any():
+        k_first = int(np.argmax(above))
+        t90_first = _crossing_time(tp, pp, k_first, t_step)
+        if above[-1]:
+            below = np.flatnonzero(~above)
+            k_settle = 0 if below.size == 0 else int(below[-1]) + 1
+            t90 = _crossing_time(tp, pp, k_settle, t_step)
+        else:
+            t90 = math.inf
+    else:
+        t90_first = t90 = math.inf
+
+    # Overshoot is relative to the target (what the spec is about), in % of the target step.
+    step_target = y1 - y0_val
+    beyond = (ys[post] - y1) * np.sign(step_target)
+    overshoot = max(0.0, float(beyond.max())) / abs(step_target) * 100.0
+    wrong_way = -(ys[post] - y0_val) * np.sign(step_target)
+    undershoot = max(0.0, float(wrong_way.max())) / abs(step_target) * 100.0
+    sse = y_final - y1
+
+    if y_desired is None and desired is not None:
+        y_desired = desired.step(t, y0_val, y1, t_step)
+    if y_desired is not None:
+        yd = np.asarray(y_desired, dtype=float)
+        if yd.shape != t.shape:
+            raise InputError("step response", "y_desired", f"shape {t.shape} like t_s", yd.shape)
+        mae = float(np.mean(np.abs(yv[post] - yd[post])))
+    else:
+        mae = math.nan
+
+    return StepMetrics(
+        status=STATUS_OK,
+        y0=y0_val,
+        y1=y1,
+        step_size=S,
+        t90_s=t90,
+        t90_first_s=t90_first,
+        reached=math.isfinite(t90),
+        max_progress=float(pp.max()),
+        overshoot_pct=overshoot,
+        undershoot_pct=undershoot,
+        steady_state_error=sse,
+        steady_state_error_pct=sse / abs(step_target) * 100.0,
+        tracking_mae=mae,
+        tracking_mae_norm=mae / abs(step_target),
+        window_s=window_s,
+    )

@@ -1,0 +1,472 @@
+"""Automatic MPC weight search for one (model, region) pair (study Section IV, automated).
+
+The study tunes Q^ext and R^ext by hand until p_im and x_egr meet a response-time and overshoot
+target on fuel steps, then checks both outputs. Here the four weights (q_p_im, q_x_egr, r_egr,
+r_vgt by default) are searched in log10 space on the explicit, documented objective
+
+    J(w) = E(w) + big_m * V(w)
+
+    E = sum_o c_o * mean_{steps of o} min(e_norm, CAP) / sum_o c_o
+        e_norm = tracking_mae / |step|: mean absolute deviation from G(z) * target, per unit
+        of step (dimensionless, so p_im [bar] and x_egr [-] are comparable); c_o the spec's
+        tracking_weight of output o (outputs without a valid step drop out).
+    V = sum over every (output, step case, representative point) of
+        v_t90 = max(0, t_eff - t90_max) / t90_max,
+                t_eff = t90_s (settled 90 % time) or, if never settled beyond 90 %,
+                window_s * (1 + (0.9 - clip(max_progress, 0, 0.9)) / 0.9), which keeps
+                grading a response by how far it got;
+        v_os  = max(0, overshoot_pct - overshoot_max_pct) / max(overshoot_max_pct, 1 pp);
+        v_sse = max(0, |steady_state_error_pct| - sse_max_pct) / max(sse_max_pct, 1 pp)
+                (only if the spec sets steady_state_error_max_pct);
+        each capped at CAP; a non-finite response counts CAP for each of them.
+
+V is zero exactly when every target is met (spec_met); V is an L1 (hinge) penalty, so with
+big_m larger than the trade-off rate between E and V (E is O(0.01-1)) the minimiser of J meets
+the targets first and then minimises tracking error. Zero-size steps (status "zero_step") carry
+no spec and are skipped. The best point is chosen lexicographically: spec met first, then J.
+
+Search (deterministic for a given seed; repeated points come from a cache and cost nothing):
+the start is evaluated, then ``n_initial`` scrambled-Sobol points over the bounds (seeded),
+then bounded Nelder-Mead (scipy) from the best point, restarted from the best point with a
+halved simplex when a run ends early, until the budget of distinct evaluations is spent or the
+simplex is below ``xatol_log10``. ``method="powell"`` and ``"differential_evolution"`` (seeded,
+polish off) are alternatives.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize
+from scipy.stats import qmc
+
+from airpath.errors import InputError
+from airpath.tuning.metrics import (
+    RESPONSE_FRACTION,
+    STATUS_NONFINITE,
+    STATUS_OK,
+    STATUS_ZERO_STEP,
+    StepMetrics,
+)
+from airpath.tuning.response import DesiredResponse
+
+PARAMETER_NAMES = ("q_p_im", "q_x_egr", "r_egr", "r_vgt")
+OUTPUTS = ("p_im", "x_egr")
+CAP = 100.0  # per-term cap on normalised violations and tracking errors
+METHODS = ("nelder-mead", "cobyqa", "powell", "differential_evolution")
+
+
+@dataclass(frozen=True)
+class TuningSpec:
+    """Targets per output name: t90_max_s [s], overshoot_max_pct [% of step].
+
+    tracking_weight: c_o in E (default 1 per output); big_m: penalty factor of V;
+    steady_state_error_max_pct: optional |steady-state error| bound [% of step].
+    """
+
+    t90_max_s: Mapping[str, float]
+    overshoot_max_pct: Mapping[str, float]
+    tracking_weight: Mapping[str, float] | None = None
+    big_m: float = 100.0
+    overshoot_scale_min_pct: float = 1.0
+    steady_state_error_max_pct: float | None = None
+
+    def __post_init__(self):
+        if set(self.t90_max_s) != set(self.overshoot_max_pct):
+            raise InputError("tuning spec", "outputs", "the same outputs for t90 and overshoot",
+                             (sorted(self.t90_max_s), sorted(self.overshoot_max_pct)))
+        for o in self.t90_max_s:
+            if not (float(self.t90_max_s[o]) > 0 and math.isfinite(float(self.t90_max_s[o]))):
+                raise InputError("tuning spec", f"t90_max_s.{o}", "a positive time [s]",
+                                 self.t90_max_s[o])
+            if not float(self.overshoot_max_pct[o]) >= 0:
+                raise InputError("tuning spec", f"overshoot_max_pct.{o}", "a number >= 0",
+                                 self.overshoot_max_pct[o])
+        if not self.big_m > 0:
+            raise InputError("tuning spec", "big_m", "a positive number", self.big_m)
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        return tuple(self.t90_max_s)
+
+    def weight(self, output: str) -> float:
+        return 1.0 if self.tracking_weight is None else float(self.tracking_weight.get(output, 1.0))
+
+    @classmethod
+    def from_desired(cls, desired: Mapping[str, DesiredResponse], t90_factor: float = 1.0,
+                     overshoot_margin_pct: float = 0.0, **kwargs) -> TuningSpec:
+        """Targets from each output's G(z): t90_max = t90_factor * t90(G), OS_max = OS + margin.
+
+        This is the study's reading: G(z) encodes the desired maximum 90 % response time and
+        overshoot. The sampled t90 and overshoot of G(z) are used (what a loop can achieve).
+        """
+        return cls(
+            t90_max_s={o: t90_factor * g.response_time_90_s() for o, g in desired.items()},
+            overshoot_max_pct={o: g.overshoot_pct + overshoot_margin_pct
+                               for o, g in desired.items()},
+            **kwargs,
+        )
+
+
+@dataclass(frozen=True)
+class ObjectiveBreakdown:
+    """J and its parts; terms has one dict per (output, case, point) with its violations."""
+
+    objective: float
+    tracking_error: float
+    violation: float
+    spec_met: bool
+    n_terms: int
+    n_skipped: int
+    terms: tuple = field(repr=False)
+
+    @property
+    def worst_term(self) -> dict | None:
+        """The term with the largest violation (None if the spec is met)."""
+        if self.spec_met:
+            return None
+        return max(self.terms, key=lambda r: r["violation"])
+
+
+def flatten_metrics(metrics) -> list[tuple[str, str, int, StepMetrics]]:
+    """(output, case, point, StepMetrics) for each step in an evaluate() result.
+
+    Accepted layouts: {output: {case: StepMetrics}}, {output: {case: [StepMetrics per point]}}
+    or a list with one {output: {case: StepMetrics}} per representative point. Cases are free
+    labels (e.g. "rise"/"fall" of the fuel step); a metric's own direction comes from its sign.
+    """
+    out = []
+    per_point = [metrics] if isinstance(metrics, Mapping) else list(metrics)
+    for p, mp in enumerate(per_point):
+        if not isinstance(mp, Mapping):
+            raise InputError("evaluate()", "result", "a mapping output -> case -> metrics", mp)
+        for o, cases in mp.items():
+            if not isinstance(cases, Mapping):
+                raise InputError("evaluate()", f"{o}", "a mapping case -> metrics", cases)
+            for c, m in cases.items():
+                items = [m] if isinstance(m, StepMetrics) else list(m)
+                for q, mi in enumerate(items):
+                    if not isinstance(mi, StepMetrics):
+                        raise InputError("evaluate()", f"{o}.{c}", "StepMetrics", type(mi))
+                    out.append((str(o), str(c), p if len(per_point) > 1 else q, mi))
+    return out
+
+
+def objective(metrics, spec: TuningSpec) -> ObjectiveBreakdown:
+    """J = E + big_m * V of an evaluate() result (see the module docstring).
+
+    Each entry of ``terms`` also carries the signed margins g_t90, g_overshoot,
+    g_steady_state (v = min(max(g, 0), CAP); g < 0 means met with room to spare), which the
+    constrained method uses; zero-size steps are kept as terms with status "zero_step".
+    """
+    flat = flatten_metrics(metrics)
+    outputs = {o for o, _, _, _ in flat}
+    if outputs != set(spec.outputs):
+        raise InputError("evaluate()", "outputs", f"exactly {sorted(spec.outputs)}",
+                         sorted(outputs))
+    terms, track = [], {o: [] for o in spec.outputs}
+    n_skipped = 0
+    s_max = spec.steady_state_error_max_pct
+    for o, c, p, m in flat:
+        t_max, os_max = float(spec.t90_max_s[o]), float(spec.overshoot_max_pct[o])
+        row = {"output": o, "case": c, "point": p, "status": m.status, "t90_s": m.t90_s,
+               "overshoot_pct": m.overshoot_pct}
+        if m.status == STATUS_ZERO_STEP:
+            n_skipped += 1
+            terms.append({**row, "tracking_mae_norm": math.nan, "g_t90": -1.0,
+                          "g_overshoot": -1.0, "g_steady_state": -1.0, "violation": 0.0})
+            continue
+        if m.status == STATUS_NONFINITE:
+            g_t = g_os = e = CAP
+            g_sse = CAP if s_max is not None else -1.0
+        elif m.status == STATUS_OK:
+            if math.isfinite(m.t90_s):
+                t_eff = m.t90_s
+            else:
+                short = RESPONSE_FRACTION - min(max(m.max_progress, 0.0), RESPONSE_FRACTION)
+                t_eff = m.window_s * (1.0 + short / RESPONSE_FRACTION)
+            g_t = min((t_eff - t_max) / t_max, CAP)
+            g_os = min((m.overshoot_pct - os_max) / max(os_max, spec.overshoot_scale_min_pct),
+                       CAP)
+            g_sse = -1.0
+            if s_max is not None:
+                g_sse = min((abs(m.steady_state_error_pct) - float(s_max))
+                            / max(float(s_max), 1.0), CAP)
+            if not math.isfinite(m.tracking_mae_norm):
+                raise InputError("evaluate()", f"{o}.{c}.tracking_mae",
+                                 "a finite value (pass desired= to step_metrics)",
+                                 m.tracking_mae_norm)
+            e = min(m.tracking_mae_norm, CAP)
+        else:
+            raise InputError("evaluate()", f"{o}.{c}.status", "ok, zero_step or nonfinite",
+                             m.status)
+        track[o].append(e)
+        v_t, v_os, v_sse = (max(g, 0.0) for g in (g_t, g_os, g_sse))
+        terms.append({**row, "tracking_mae_norm": e, "g_t90": g_t, "g_overshoot": g_os,
+                      "g_steady_state": g_sse, "v_t90": v_t, "v_overshoot": v_os,
+                      "v_steady_state": v_sse, "violation": v_t + v_os + v_sse})
+    w = {o: spec.weight(o) for o in spec.outputs if track[o]}
+    w_sum = sum(w.values())
+    E = sum(w[o] * float(np.mean(track[o])) for o in w) / w_sum if w_sum > 0 else 0.0
+    V = float(sum(t["violation"] for t in terms))
+    return ObjectiveBreakdown(objective=E + spec.big_m * V, tracking_error=E, violation=V,
+                              spec_met=V <= 0.0, n_terms=len(terms) - n_skipped,
+                              n_skipped=n_skipped, terms=tuple(terms))
+
+
+def constraint_margins(breakdown: ObjectiveBreakdown) -> np.ndarray:
+    """Signed margins (g_t90, g_overshoot, g_steady_state) of every term, flat (3 n_terms,)."""
+    return np.array([[t["g_t90"], t["g_overshoot"], t["g_steady_state"]]
+                     for t in breakdown.terms], dtype=float).ravel()
+
+
+@dataclass
+class TuningResult:
+    """Outcome of :func:`tune_weights`. Weights are linear; *_log10 their log10."""
+
+    weights: dict[str, float]
+    weights_log10: dict[str, float]
+    metrics: object  # evaluate()'s result at the best weights
+    breakdown: ObjectiveBreakdown
+    objective: float
+    tracking_error: float
+    violation: float
+    spec_met: bool
+    n_evaluations: int
+    history: list[tuple[dict[str, float], float]]  # (weights, J) per distinct evaluation
+    start_weights: dict[str, float]
+    start_objective: float
+    start_spec_met: bool
+    method: str
+    seed: int
+    message: str
+
+    def summary(self) -> dict:
+        """Flat JSON-friendly record (one row of a tuning results table)."""
+        row = {f"{k}_log10": v for k, v in self.weights_log10.items()}
+        row.update({k: v for k, v in self.weights.items()})
+        row.update(objective=self.objective, tracking_error=self.tracking_error,
+                   violation=self.violation, spec_met=self.spec_met,
+                   n_evaluations=self.n_evaluations, start_objective=self.start_objective,
+                   start_spec_met=self.start_spec_met, method=self.method, seed=self.seed,
+                   message=self.message)
+        return row
+
+
+class _BudgetExhausted(Exception):
+    pass
+
+
+def _as_vector(value, names, what):
+    if isinstance(value, Mapping):
+        missing = [n for n in names if n not in value]
+        if missing:
+            raise InputError("tune_weights", f"{what}.{missing[0]}", "present", "missing")
+        return [value[n] for n in names]
+    seq = list(value)
+    if len(seq) != len(names):
+        raise InputError("tune_weights", what, f"{len(names)} entries ({', '.join(names)})",
+                         len(seq))
+    return seq
+
+
+def _logger(log) -> Callable[[str], None]:
+    if log is None:
+        return lambda msg: None
+    if isinstance(log, logging.Logger):
+        return log.info
+    if callable(log):
+        return log
+    raise InputError("tune_weights", "log", "None, a logging.Logger or a callable(str)", log)
+
+
+def tune_weights(
+    evaluate: Callable[[dict[str, float]], object],
+    spec: TuningSpec,
+    start_log10,
+    bounds_log10,
+    max_evaluations: int = 80,
+    seed: int = 0,
+    *,
+    log=None,
+    label: str = "",
+    names: Sequence[str] | None = None,
+    method: str = "nelder-mead",
+    n_initial: int = 8,
+    initial_step_log10: float = 0.5,
+    xatol_log10: float = 0.02,
+    on_error: str = "raise",
+) -> TuningResult:
+    """Search the weights in log10 space minimising J = E + big_m * V (module docstring).
+
+    evaluate(weights: {name: linear weight}) -> metrics in a layout of :func:`flatten_metrics`
+    (StepMetrics computed with desired= G(z), e.g. rise/fall fuel steps at each representative
+    point). start_log10: {name: log10 value} or a sequence in ``names`` order (default
+    PARAMETER_NAMES or the start mapping's keys); bounds_log10: {name: (lo, hi)} or a sequence
+    of pairs. max_evaluations counts distinct calls of evaluate (the start included).
+    log: None, a logging.Logger (info) or a callable(str), told the progress every ~10 % of the
+    budget. on_error: "raise" lets an exception of evaluate propagate; "penalise" records it as
+    a non-finite response (J = big_m * CAP * terms) and goes on.
+    """
+    if names is None:
+        names = tuple(start_log10) if isinstance(start_log10, Mapping) else PARAMETER_NAMES
+    names = tuple(str(n) for n in names)
+    if method not in METHODS:
+        raise InputError("tune_weights", "method", f"one of {METHODS}", method)
+    if on_error not in ("raise", "penalise"):
+        raise InputError("tune_weights", "on_error", "'raise' or 'penalise'", on_error)
+    budget = int(max_evaluations)
+    if budget < 1:
+        raise InputError("tune_weights", "max_evaluations", "an integer >= 1", max_evaluations)
+    x0 = np.asarray(_as_vector(start_log10, names, "start_log10"), dtype=float)
+    b = np.asarray(_as_vector(bounds_log10, names, "bounds_log10"), dtype=float)
+    if b.shape != (len(names), 2) or not np.all(np.isfinite(b)) or np.any(b[:, 0] >= b[:, 1]):
+        raise InputError("tune_weights", "bounds_log10", "finite (lo, hi) pairs with lo < hi",
+                         b.tolist())
+    lo, hi = b[:, 0], b[:, 1]
+    if not np.all(np.isfinite(x0)) or np.any(x0 < lo) or np.any(x0 > hi):
+        raise InputError("tune_weights", "start_log10", "inside bounds_log10", x0.tolist())
+    say = _logger(log)
+    tag = f"tuning {label}: " if label else "tuning: "
+
+    cache: dict[tuple, tuple[ObjectiveBreakdown, object]] = {}
+    history: list[tuple[dict[str, float], float]] = []
+    best = {"key": (True, math.inf), "x": x0, "bd": None, "metrics": None}
+    n_worst_terms = [1]
+    next_log = [max(1, math.ceil(budget / 10))]
+
+    def weights_of(x) -> dict[str, float]:
+        return {n: float(10.0 ** v) for n, v in zip(names, x, strict=True)}
+
+    def get(x) -> ObjectiveBreakdown:
+        x = np.clip(np.asarray(x, dtype=float), lo, hi)
+        key = tuple(np.round(x, 9))
+        if key in cache:
+            return cache[key][0]
+        if len(cache) >= budget:
+            raise _BudgetExhausted
+        w = weights_of(x)
+        try:
+            metrics = evaluate(w)
+            bd = objective(metrics, spec)
+        except InputError:
+            raise
+        except Exception as exc:
+            if on_error == "raise":
+                raise
+            # Worse than any response the loop produced: every term failed twice over.
+            metrics = {"error": repr(exc)}
+            v = 2.0 * CAP * n_worst_terms[0]
+            bd = ObjectiveBreakdown(CAP + spec.big_m * v, CAP, v, False, 0, 0, ())
+        n_worst_terms[0] = max(n_worst_terms[0], bd.n_terms)
+        cache[key] = (bd, metrics)
+        history.append((w, bd.objective))
+        k = (not bd.spec_met, bd.objective)
+        if k < best["key"]:
+            best.update(key=k, x=x.copy(), bd=bd, metrics=metrics)
+        n = len(cache)
+        if n >= next_log[0] or n == budget:
+            next_log[0] += max(1, math.ceil(budget / 10))
+            say(f"{tag}{n}/{budget} evaluations ({100.0 * n / budget:.0f} %), "
+                f"best J = {best['bd'].objective:.5g}, spec met: {best['bd'].spec_met}")
+        return bd
+
+    def f(x) -> float:
+        return get(x).objective
+
+    n_margins = [0]
+
+    def margins(x) -> np.ndarray:
+        bd = get(x)
+        if not bd.terms:  # a penalised failure
+            return np.full(n_margins[0], CAP)
+        g = constraint_margins(bd)
+        if g.size != n_margins[0]:
+            raise InputError("evaluate()", "result", f"the same {n_margins[0] // 3} steps on "
+                             "every call", f"{g.size // 3} steps")
+        return g
+
+    say(f"{tag}start, method {method}, budget {budget} evaluations, seed {seed}")
+    message = "budget exhausted"
+    try:
+        start_bd = get(x0)
+        start_objective = start_bd.objective
+        n_margins[0] = 3 * len(start_bd.terms)
+        if method == "differential_evolution":
+            d = len(names)
+            popsize = max(2, math.ceil(max(n_initial, 2 * d) / d))
+            optimize.differential_evolution(
+                f, list(zip(lo, hi, strict=True)), seed=seed, polish=False, init="sobol",
+                popsize=popsize, maxiter=10 * budget, x0=x0, tol=0.0, atol=0.0)
+            message = "differential evolution ended"
+        else:
+            if n_initial > 0:
+                sob = qmc.Sobol(d=len(names), scramble=True, seed=seed)
+                # random_base2 keeps Sobol's balance; only the first n_initial are used.
+                pts = sob.random_base2(max(0, math.ceil(math.log2(n_initial))))[:n_initial]
+                for p in qmc.scale(pts, lo, hi):
+                    f(p)
+            step = float(initial_step_log10)
+            while step >= xatol_log10:
+                x_start = best["x"].copy()
+                key_before = best["key"]
+                if method == "nelder-mead":
+                    simplex = [x_start]
+                    for i in range(len(names)):
+                        v = x_start.copy()
+                        # Step inwards when the bound is closer than the step.
+                        v[i] = x_start[i] + step if x_start[i] + step <= hi[i] else max(
+                            x_start[i] - step, lo[i])
+                        simplex.append(v)
+                    optimize.minimize(
+                        f, x_start, method="Nelder-Mead", bounds=list(zip(lo, hi, strict=True)),
+                        options={"initial_simplex": np.array(simplex), "xatol": xatol_log10,
+                                 "fatol": 1e-6, "maxfev": 50 * budget, "maxiter": 50 * budget})
+                elif method == "cobyqa":
+                    # Constrained form: min E s.t. every signed margin <= 0, inside the bounds.
+                    optimize.minimize(
+                        lambda x: get(x).tracking_error, x_start, method="COBYQA",
+                        bounds=list(zip(lo, hi, strict=True)),
+                        constraints=[optimize.NonlinearConstraint(margins, -np.inf, 0.0)],
+                        options={"initial_tr_radius": step, "final_tr_radius": xatol_log10,
+                                 "maxfev": 50 * budget, "maxiter": 50 * budget})
+                else:
+                    optimize.minimize(
+                        f, x_start, method="Powell", bounds=list(zip(lo, hi, strict=True)),
+                        options={"xtol": xatol_log10, "ftol": 1e-6, "maxfev": 50 * budget,
+                                 "direc": np.eye(len(names)) * step})
+                if not best["key"] < key_before:
+                    step /= 2.0  # no gain from this restart: look closer
+            message = "converged (simplex below xatol_log10)"
+    except _BudgetExhausted:
+        pass
+
+    bd = best["bd"]
+    if bd.n_terms == 0:
+        message += "; no valid step in any evaluation (all zero-size or failed)"
+    say(f"{tag}done after {len(cache)} evaluations: J = {bd.objective:.5g} "
+        f"(start {start_objective:.5g}), tracking {bd.tracking_error:.4g}, "
+        f"violation {bd.violation:.4g}, spec met: {bd.spec_met}; {message}")
+    x = best["x"]
+    return TuningResult(
+        weights=weights_of(x),
+        weights_log10={n: float(v) for n, v in zip(names, x, strict=True)},
+        metrics=best["metrics"],
+        breakdown=bd,
+        objective=bd.objective,
+        tracking_error=bd.tracking_error,
+        violation=bd.violation,
+        spec_met=bd.spec_met,
+        n_evaluations=len(cache),
+        history=history,
+        start_weights=weights_of(x0),
+        start_objective=start_objective,
+        start_spec_met=start_bd.spec_met,
+        method=method,
+        seed=int(seed),
+        message=message,
+    )

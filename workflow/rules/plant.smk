@@ -1,0 +1,93 @@
+# Plant stage: steady-state and set-point maps, cycle trajectories, the thermal step comparison.
+
+
+rule steady_state:
+    input:
+        parameters=config["engine"]["parameters_file"],
+    output:
+        "results/plant/steady_state.parquet",
+    params:
+        engine=config["engine"],
+        grid=config["grid"],
+        setpoints=config["setpoints"],
+    threads: 2
+    resources:
+        mem_mb=2000,
+        runtime=20,
+    log:
+        "results/logs/plant/steady_state.log",
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/plant_steady_state.py"
+
+
+rule cycle:
+    input:
+        table=lambda wc: config["cycles"][wc.cycle]["file"],
+        steady_state="results/plant/steady_state.parquet",
+    output:
+        "results/cycles/{cycle}.parquet",
+    params:
+        cycle=lambda wc: config["cycles"][wc.cycle],
+        options=config["cycle_options"],
+        engine=config["engine"],
+        numerics=config["numerics"],
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    log:
+        "results/logs/cycles/{cycle}.log",
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/cycle_trajectory.py"
+
+
+rule step_comparison:
+    input:
+        parameters=config["engine"]["parameters_file"],
+        steady_state="results/plant/steady_state.parquet",
+    output:
+        "results/plant/step_thermal_comparison.parquet",
+    params:
+        engine=config["engine"],
+        numerics=config["numerics"],
+        step=config["step_comparison"],
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    log:
+        "results/logs/plant/step_comparison.log",
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/plant_step_comparison.py"
+
+
+rule figure_step_comparison:
+    input:
+        "results/plant/step_thermal_comparison.parquet",
+    output:
+        "results/figures/step_thermal_comparison.png",
+    params:
+        step=config["step_comparison"],
+    log:
+        "results/logs/figures/step_thermal_comparison.log",
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/figure_step_comparison.py"
+
+
+rule figure_setpoint_maps:
+    input:
+        "results/plant/steady_state.parquet",
+    output:
+        "results/figures/setpoint_maps.png",
+    log:
+        "results/logs/figures/setpoint_maps.log",
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/figure_setpoint_maps.py"
