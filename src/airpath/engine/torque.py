@@ -84,7 +84,8 @@ class OperatingMaps:
         w = (s - self.speed_grid_rpm[i]) / (self.speed_grid_rpm[i + 1] - self.speed_grid_rpm[i])
         lo = np.take_along_axis(per_speed, i[..., None], axis=-1)[..., 0]
         hi = np.take_along_axis(per_speed, (i + 1)[..., None], axis=-1)[..., 0]
-        return (1 - w) * lo + w * hi
+        # Clipped: the blend of two in-range values can round a hair outside the grid.
+        return np.clip((1 - w) * lo + w * hi, self.fuel_grid_mm3[0], self.fuel_grid_mm3[-1])
 
 
 def cycle_trajectory(maps: OperatingMaps, trace: pd.DataFrame) -> pd.DataFrame:

@@ -20,7 +20,8 @@ COLORS = {
 RC = {
     "figure.dpi": 100, "savefig.dpi": DPI, "font.size": 9, "axes.titlesize": 9,
     "axes.labelsize": 9, "legend.fontsize": 8, "xtick.labelsize": 8, "ytick.labelsize": 8,
-    "axes.grid": True, "grid.alpha": 0.3, "lines.linewidth": 1.2, "figure.constrained_layout.use": True,
+    "axes.grid": True, "grid.alpha": 0.3, "lines.linewidth": 1.2,
+    "figure.constrained_layout.use": True,
 }
 
 
