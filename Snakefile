@@ -20,6 +20,7 @@ CYCLES = sorted(config["cycles"])
 
 
 include: "workflow/rules/plant.smk"
+include: "workflow/rules/ident.smk"
 
 
 rule all:
@@ -29,3 +30,7 @@ rule all:
         expand("results/cycles/{cycle}.parquet", cycle=CYCLES),
         "results/figures/step_thermal_comparison.png",
         "results/figures/setpoint_maps.png",
+        expand("results/lpv/model_{model}.parquet", model=["A", "B", "C"]),
+        expand("results/tables/model_validation_{cycle}.csv", cycle=CYCLES),
+        expand("results/figures/model_validation_{cycle}.png", cycle=CYCLES),
+        "results/figures/ident_validation_point.png",

@@ -66,3 +66,28 @@ cycles:                        # name -> normalized table (time_s,speed_pct,torq
 cycle_options:
   motoring: minus_40pct        # minus_40pct | idle_to_n_hi (motoring torque; the fuel of
                                # overrun and motoring points is the grid's lowest fuel)
+
+excitation:                    # random steps around each point's steady state, 20 ms samples
+  duration_s: 60               # per point and split (train, val)
+  step_fraction: 0.1           # about 10 % of the steady-state magnitude
+  min_abs_step_egr_pct: 2.0    # floors, so an input near 0 is still excited
+  min_abs_step_vgt_pct: 2.0
+  min_abs_step_fuel_mm3: 1.0
+  hold_min_s: 0.4
+  hold_max_s: 3.0
+  distribution: sign           # sign: +-step_fraction; uniform: anywhere in between
+  seed_train: 1
+  seed_val: 2
+
+ident:
+  refine: auto                 # off | on | auto (keep free-run refinement if validation improves)
+  arx_backend: sysidentpy      # sysidentpy (cross-checked against lstsq) | lstsq
+  max_nfev: 100
+
+validation:                    # open loop over each cycle (the study's Table I)
+  perturbation_fraction: 0.05  # +-5 % random perturbation of EGR and VGT at every step
+  seed: 7
+  window_s: [0, 1800]          # seconds from the cycle's start (clipped to its length)
+
+figures:
+  ident_point: {speed_rpm: 2000, fuel_mm3: 60}   # per-point validation figure (Models A, C)

@@ -16,7 +16,7 @@ from airpath.tuning import (
     step_metrics,
     tune_weights,
 )
-from airpath.tuning.search import CAP
+from airpath.tuning.search import CAP, constraint_margins
 
 # -- objective on hand-made metrics ------------------------------------------------------------
 
@@ -149,11 +149,30 @@ def test_search_meets_spec_improves_and_is_deterministic():
         assert r1.weights[name] == pytest.approx(10.0**value)
 
 
-@pytest.mark.parametrize("method", ["powell", "differential_evolution"])
+@pytest.mark.parametrize("method", ["nelder-mead", "powell", "differential_evolution"])
 def test_alternative_methods_improve(method):
     r = tune_weights(Harness(), LOOP_SPEC, START, BOUNDS, max_evaluations=40, seed=0,
-                     method=method)
-    assert r.objective < r.start_objective and r.n_evaluations <= 40
+                     method=method, n_initial=4)
+    assert r.objective < 0.5 * r.start_objective and r.n_evaluations <= 40
+
+
+def test_exploration_is_seeded():
+    a = tune_weights(Harness(), LOOP_SPEC, START, BOUNDS, max_evaluations=12, n_initial=4,
+                     seed=0)
+    b = tune_weights(Harness(), LOOP_SPEC, START, BOUNDS, max_evaluations=12, n_initial=4,
+                     seed=1)
+    assert a.history[0] == b.history[0]  # the start
+    assert a.history[1][0] != b.history[1][0]  # different Sobol points
+
+
+def test_constraint_margins_sign():
+    m = {"p_im": {"rise": sm(t90=1.5), "fall": sm(t90=0.5)},
+         "x_egr": {"rise": sm(os_pct=2.5), "fall": sm(status="zero_step")}}
+    g = constraint_margins(objective(m, SPEC)).reshape(-1, 3)
+    assert g.shape == (4, 3)
+    assert g[0, 0] == pytest.approx(0.5) and g[1, 0] == pytest.approx(-0.5)
+    assert g[2, 1] == pytest.approx((2.5 - 5.0) / 5.0)
+    assert np.all(g[3] < 0)  # a zero-size step constrains nothing
 
 
 def test_penalised_errors_and_logger(caplog):
@@ -189,3 +208,17 @@ def test_spec_from_desired():
     spec = TuningSpec.from_desired(G, t90_factor=1.2)
     assert spec.t90_max_s["p_im"] == pytest.approx(1.2 * G["p_im"].response_time_90_s())
     assert spec.overshoot_max_pct == {"p_im": 5.0, "x_egr": 5.0}
+
+
+def test_search_recovers_from_a_failing_start():
+    h = Harness()
+
+    def fails_at_low_gain(w):
+        if w["kp1"] < 2.0:  # e.g. the MPC's QP failing for weak weights
+            raise np.linalg.LinAlgError("singular")
+        return h(w)
+
+    r = tune_weights(fails_at_low_gain, LOOP_SPEC, START, BOUNDS, max_evaluations=40,
+                     on_error="penalise")
+    assert r.start_objective > 1e3 and not r.start_spec_met
+    assert r.spec_met and r.weights["kp1"] >= 2.0

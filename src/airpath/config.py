@@ -58,6 +58,19 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
     if times and times[-1] >= step["duration_s"]:
         raise InputError(source, "step_comparison.schedule.t_s",
                          f"times before duration_s ({step['duration_s']:g})", times[-1])
+    exc = config["excitation"]
+    if exc["hold_min_s"] > exc["hold_max_s"]:
+        raise InputError(source, "excitation.hold_min_s", "a value <= excitation.hold_max_s",
+                         exc["hold_min_s"])
+    if exc["seed_train"] == exc["seed_val"]:
+        raise InputError(source, "excitation.seed_val", "a seed different from seed_train",
+                         exc["seed_val"])
+    w = config["validation"]["window_s"]
+    if w[0] >= w[1]:
+        raise InputError(source, "validation.window_s", "[start, end] with start < end", w)
+    pt = config["figures"]["ident_point"]
+    if pt["speed_rpm"] not in grid["speed_rpm"] or pt["fuel_mm3"] not in grid["fuel_mm3"]:
+        raise InputError(source, "figures.ident_point", "a node of the grid", pt)
     for name, cyc in config["cycles"].items():
         if not (base / cyc["file"]).is_file():
             raise InputError(source, f"cycles.{name}.file", "an existing cycle table",

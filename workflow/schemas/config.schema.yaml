@@ -112,4 +112,51 @@ properties:
     required: [motoring]
     properties:
       motoring: {enum: [minus_40pct, idle_to_n_hi]}
-required: [engine, numerics, grid, setpoints, step_comparison, cycles, cycle_options]
+  excitation:
+    type: object
+    additionalProperties: false
+    required: [duration_s, step_fraction, hold_min_s, hold_max_s, seed_train, seed_val]
+    properties:
+      duration_s: {type: number, minimum: 2, maximum: 3600}
+      step_fraction: {type: number, exclusiveMinimum: 0, maximum: 0.5}
+      min_abs_step_egr_pct: {$ref: "#/definitions/nonnegative"}
+      min_abs_step_vgt_pct: {$ref: "#/definitions/nonnegative"}
+      min_abs_step_fuel_mm3: {$ref: "#/definitions/nonnegative"}
+      hold_min_s: {$ref: "#/definitions/positive"}
+      hold_max_s: {$ref: "#/definitions/positive"}
+      distribution: {enum: [sign, uniform]}
+      seed_train: {$ref: "#/definitions/seed"}
+      seed_val: {$ref: "#/definitions/seed"}
+  ident:
+    type: object
+    additionalProperties: false
+    properties:
+      refine: {enum: ["off", "on", "auto"]}
+      arx_backend: {enum: [sysidentpy, lstsq]}
+      max_nfev: {type: integer, minimum: 1}
+  validation:
+    type: object
+    additionalProperties: false
+    required: [perturbation_fraction, seed, window_s]
+    properties:
+      perturbation_fraction: {type: number, minimum: 0, exclusiveMaximum: 1}
+      seed: {$ref: "#/definitions/seed"}
+      window_s:
+        type: array
+        items: {$ref: "#/definitions/nonnegative"}
+        minItems: 2
+        maxItems: 2
+  figures:
+    type: object
+    additionalProperties: false
+    required: [ident_point]
+    properties:
+      ident_point:
+        type: object
+        additionalProperties: false
+        required: [speed_rpm, fuel_mm3]
+        properties:
+          speed_rpm: {$ref: "#/definitions/positive"}
+          fuel_mm3: {$ref: "#/definitions/positive"}
+required: [engine, numerics, grid, setpoints, step_comparison, cycles, cycle_options, excitation,
+           ident, validation, figures]

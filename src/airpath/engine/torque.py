@@ -99,3 +99,15 @@ def cycle_trajectory(maps: OperatingMaps, trace: pd.DataFrame) -> pd.DataFrame:
     out["u_egr_ff_pct"] = look["u_egr_pct"]
     out["u_vgt_ff_pct"] = look["u_vgt_pct"]
     return out
+
+
+def cycle_window(traj: pd.DataFrame, window_s) -> pd.DataFrame:
+    """Rows of a cycle trajectory in [start, end) seconds from the cycle's first sample
+    (the study's "first 600 s" is [0, 600]); the end is clipped to the cycle's length."""
+    start, end = float(window_s[0]), float(window_s[1])
+    t0 = float(traj["t_s"].iloc[0])
+    sel = (traj["t_s"] >= t0 + start - 1e-9) & (traj["t_s"] < t0 + end - 1e-9)
+    if not sel.any():
+        raise InputError("config", "window_s", f"a window inside the cycle's "
+                         f"{traj['t_s'].iloc[-1] - t0:.0f} s", window_s)
+    return traj.loc[sel].reset_index(drop=True)

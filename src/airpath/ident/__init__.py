@@ -1,7 +1,8 @@
 """LPV identification library: excitation signals, per-point ARX / free-run fits, metrics.
 
-Plant-free: callers (workflow scripts) simulate the plant and pass arrays in; nothing here
-reads files or configs.
+The fitting modules are plant-free and take arrays; ``experiments`` (excitation of the plant on
+the grid, identification per point) and ``validation`` (open loop over a cycle) drive the plant.
+Nothing here reads files or configs.
 """
 
 from airpath.ident.arx import (

@@ -19,7 +19,7 @@ import scipy.sparse as sp
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc.config import MPCConfig, MPCWeights
-from airpath.mpc.kernels import fill_vectors, interp_model, refresh_values
+from airpath.mpc.kernels import fill_vectors, interp_model, read_solution, refresh_values
 from airpath.mpc.qp import SparseQPStructure, default_scaling
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
@@ -132,8 +132,10 @@ class RateBasedMPC:
         self._flat = np.empty(8)
         self._P_inf = np.empty((4, 4))
         self._q = np.zeros(q.n)
-        self._l = q.l_base.copy()
-        self._u = q.u_base.copy()
+        # The extension takes bounds as they are: infinities must be OSQP's own.
+        big = float(osqp.constant("OSQP_INFTY"))
+        self._l = np.maximum(q.l_base, -big)
+        self._u = np.minimum(q.u_base, big)
         # Any valid model will do for the setup: every value is overwritten before each solve.
         mid = (0.5 * (self._sgrid[0] + self._sgrid[-1]), 0.5 * (self._fgrid[0] + self._fgrid[-1]))
         if self._refresh(*mid) < 0:
@@ -144,7 +146,14 @@ class RateBasedMPC:
         self._prob = osqp.OSQP()
         self._prob.setup(P, self._q, A, self._l, self._u, **cfg.osqp_settings)
         self._solver = _Solver(self._prob)
-        self._u_rows = slice(q.r_u, q.r_xlo)
+        self._su_lo = q.l_base[q.r_u:q.r_u + 2].copy()
+        self._su_hi = q.u_base[q.r_u:q.r_u + 2].copy()
+        self._sx_lo = q.l_base[q.r_xlo:q.r_xlo + 2].copy()
+        self._sx_hi = q.u_base[q.r_xhi:q.r_xhi + 2].copy()
+        self._plan_new = np.zeros((self.N, 2))
+        self._eps = np.zeros(2)
+        self._zeros_n = np.zeros(q.n)
+        self._zeros_m = np.zeros(q.m)
         self.failures = 0
         self.steps = 0
         self._ready = False
@@ -174,6 +183,11 @@ class RateBasedMPC:
         self.steps = 0
         self.refreshes = 0
         self._ready = True
+
+    @property
+    def memory(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_{k-1}, u_{k-1}, u_ff_{k-1}) the next step will use, as copies."""
+        return self._x_prev.copy(), self._u_prev.copy(), self._uff_prev.copy()
 
     @property
     def terminal_cost(self) -> np.ndarray:
@@ -220,39 +234,35 @@ class RateBasedMPC:
         t0 = time.perf_counter()
         if not self._ready:
             raise RuntimeError("RateBasedMPC.step() before reset()")
-        x_k = np.asarray(x_k, dtype=float)
-        r_k = np.asarray(r_k, dtype=float)
-        u_ff_k = np.asarray(u_ff_k, dtype=float)
+        x_k = np.array(x_k, dtype=float)
+        r_k = np.array(r_k, dtype=float)
+        u_ff_k = np.array(u_ff_k, dtype=float)
+        if x_k.shape != (2,) or r_k.shape != (2,) or u_ff_k.shape != (2,):
+            raise InputError("RateBasedMPC.step", "x_k/r_k/u_ff_k", "arrays of shape (2,)",
+                             (x_k.shape, r_k.shape, u_ff_k.shape))
         speed = float(speed_rpm)
         fuel = float(fuel_mm3)
         self.steps += 1
-        u_bar = self._u_prev + u_ff_k - self._uff_prev
-        finite = (math.isfinite(speed) and math.isfinite(fuel) and np.isfinite(x_k).all()
-                  and np.isfinite(r_k).all() and np.isfinite(u_ff_k).all())
-        if not finite or x_k.shape != (2,) or r_k.shape != (2,) or u_ff_k.shape != (2,):
-            if not finite and x_k.shape == (2,) and r_k.shape == (2,) and u_ff_k.shape == (2,):
-                # A bad sample must not stop the engine's controller: hold, count, carry on.
-                ff_ok = bool(np.isfinite(u_ff_k).all())
-                if not ff_ok:
-                    u_bar = self._u_prev.copy()
-                return self._fallback(t0, u_bar, "invalid input", 0, 0, False, None,
-                                      u_ff_k if ff_ok else None)
-            raise InputError("RateBasedMPC.step", "x_k/r_k/u_ff_k", "arrays of shape (2,)",
-                             (x_k.shape, r_k.shape, u_ff_k.shape))
+        ff_ok = math.isfinite(u_ff_k[0]) and math.isfinite(u_ff_k[1])
+        u_bar = self._u_prev + u_ff_k - self._uff_prev if ff_ok else self._u_prev.copy()
+        if not (ff_ok and math.isfinite(speed) and math.isfinite(fuel)
+                and math.isfinite(x_k[0]) and math.isfinite(x_k[1])
+                and math.isfinite(r_k[0]) and math.isfinite(r_k[1])):
+            # A bad sample must not stop the engine's controller: fall back, count, carry on.
+            return self._fallback(t0, u_bar, "invalid input", 0, 0, False,
+                                  x_k if math.isfinite(x_k.sum()) else None,
+                                  u_ff_k if ff_ok else None)
 
         refreshed = False
         if weights is not None and weights != self.weights:
             self._set_weights(weights)
             self._rho_applied = None
-        if self._needs_refresh(speed, fuel):
-            if self._refresh(speed, fuel) < 0:
-                # Keep the last good model and terminal cost; still solve with them.
-                pass
-            else:
-                self._solver.update_mat(self._Px, self._Ax)
-                self._rho_applied = (speed, fuel)
-                self.refreshes += 1
-                refreshed = True
+        if self._needs_refresh(speed, fuel) and self._refresh(speed, fuel) >= 0:
+            # (A failed DARE keeps the last good model and terminal cost.)
+            self._solver.update_mat(self._Px, self._Ax)
+            self._rho_applied = (speed, fuel)
+            self.refreshes += 1
+            refreshed = True
         sc = self.scaling
         fill_vectors(self._flat, self._P_inf, self._qe, self._r, self._lin, sc.sx, sc.su,
                      sc.cost, self.N, x_k, self._x_prev, r_k, u_bar, self._q, self._l, self._u)
@@ -261,41 +271,29 @@ class RateBasedMPC:
         if mode == "shift" and self._z_prev is not None:
             self._solver.warm_start(self._z_prev[self.qp.shift_z], self._y_prev[self.qp.shift_y])
         elif mode == "none":
-            self._solver.warm_start(np.zeros(self.qp.n), np.zeros(self.qp.m))
+            self._solver.warm_start(self._zeros_n, self._zeros_m)
         z, y, status_val, status, iters, osqp_s = self._solver.solve()
         ok = status_val == _SOLVED or (self.cfg.accept_inaccurate
                                        and status_val == _SOLVED_INACCURATE)
         if ok:
-            u_plan = z[self.qp.iu:self.qp.ie].reshape(self.N, 2) * sc.su
-            ok = bool(np.isfinite(u_plan).all())
+            ok, n_u, n_x = read_solution(
+                z, self.N, sc.su, sc.sx, u_bar, self._su_lo, self._su_hi, self._sx_lo,
+                self._sx_hi, self.cfg.active_tol, self._plan_new, self._eps)
         if not ok:
             return self._fallback(t0, u_bar, status, status_val, iters, refreshed, x_k, u_ff_k,
                                   osqp_s)
-        u_k = np.minimum(np.maximum(u_plan[0], self._u_min), self._u_max)
-        self._plan[0] = u_plan[0] - u_bar
-        self._plan[1:] = np.diff(u_plan, axis=0)
+        self._plan, self._plan_new = self._plan_new, self._plan
         self._plan_age = 0
+        # The QP enforces the bounds to its tolerance; the clip makes them exact.
+        u_k = np.minimum(np.maximum(u_bar + self._plan[0], self._u_min), self._u_max)
         self._z_prev = z
         self._y_prev = y
-        eps = np.maximum(z[self.qp.ie:] * sc.sx, 0.0)
-        n_u, n_x = self._active_counts(z)
-        self._store(x_k, u_k, u_ff_k)
+        self._x_prev = x_k
+        self._u_prev = u_k
+        self._uff_prev = u_ff_k
         dt = (time.perf_counter() - t0) * 1e3
-        return u_k, StepDiagnostics(dt, iters, status, status_val, True, eps, n_u, n_x, False,
-                                    refreshed, osqp_s * 1e3)
-
-    def _active_counts(self, z) -> tuple[int, int]:
-        q = self.qp
-        tol = self.cfg.active_tol
-        uz = z[q.iu:q.ie]
-        lo, hi = q.l_base[self._u_rows], q.u_base[self._u_rows]
-        n_u = int(np.count_nonzero((uz <= lo + tol) | (uz >= hi - tol)))
-        xz = z[q.ix:q.iu].reshape(self.N, 2)
-        e = np.maximum(z[q.ie:], 0.0)
-        xlo = q.l_base[q.r_xlo:q.r_xlo + 2]
-        xhi = q.u_base[q.r_xhi:q.r_xhi + 2]
-        n_x = int(np.count_nonzero((xz + e <= xlo + tol) | (xz - e >= xhi - tol)))
-        return n_u, n_x
+        return u_k.copy(), StepDiagnostics(dt, iters, status, status_val, True, self._eps.copy(),
+                                           n_u, n_x, False, refreshed, osqp_s * 1e3)
 
     def _fallback(self, t0, u_bar, status, status_val, iters, refreshed, x_k, u_ff_k,
                   osqp_s=0.0):
@@ -310,17 +308,12 @@ class RateBasedMPC:
         # The solver's iterate is not a solution: the next warm start uses the last solution.
         self._u_prev = u_k
         if x_k is not None:
-            self._x_prev = x_k.copy()
+            self._x_prev = x_k
         if u_ff_k is not None:
-            self._uff_prev = u_ff_k.copy()
+            self._uff_prev = u_ff_k
         dt = (time.perf_counter() - t0) * 1e3
-        return u_k, StepDiagnostics(dt, int(iters), str(status), int(status_val), False,
-                                    np.zeros(2), 0, 0, True, refreshed, osqp_s * 1e3)
-
-    def _store(self, x_k, u_k, u_ff_k):
-        self._x_prev = x_k.copy()
-        self._u_prev = u_k
-        self._uff_prev = u_ff_k.copy()
+        return u_k.copy(), StepDiagnostics(dt, int(iters), str(status), int(status_val), False,
+                                           np.zeros(2), 0, 0, True, refreshed, osqp_s * 1e3)
 
 
 def _vec2(v, name: str) -> np.ndarray:

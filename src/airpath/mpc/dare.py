@@ -53,37 +53,94 @@ def _solve(M, X):
 
 
 @njit(cache=True)
+def _matmul(X, Y, out):
+    """out = X @ Y with plain loops: BLAS calls cost more than the arithmetic at n = 4."""
+    for i in range(X.shape[0]):
+        for j in range(Y.shape[1]):
+            s = 0.0
+            for k in range(X.shape[1]):
+                s += X[i, k] * Y[k, j]
+            out[i, j] = s
+
+
+@njit(cache=True)
+def _matmul_tn(X, Y, out):
+    """out = X' @ Y."""
+    for i in range(X.shape[1]):
+        for j in range(Y.shape[1]):
+            s = 0.0
+            for k in range(X.shape[0]):
+                s += X[k, i] * Y[k, j]
+            out[i, j] = s
+
+
+@njit(cache=True)
+def _matmul_nt(X, Y, out):
+    """out = X @ Y'."""
+    for i in range(X.shape[0]):
+        for j in range(Y.shape[0]):
+            s = 0.0
+            for k in range(X.shape[1]):
+                s += X[i, k] * Y[j, k]
+            out[i, j] = s
+
+
+@njit(cache=True)
 def dare_sda(A, B, Q, R, tol=1e-11, max_iter=60):
     """Stabilising solution X of X = A'XA - A'XB (R + B'XB)^-1 B'XA + Q.
 
     A (n, n), B (n, m), Q (n, n) symmetric >= 0, R (m, m) > 0. Returns (X (n, n), iterations);
     iterations = -1 when the doubling did not converge (X then holds NaN).
+    Structure-preserving doubling (Chu, Fan, Lin 2005): with G = B R^-1 B', H_0 = Q,
+    H_{k+1} = H_k + A_k' H_k (I + G_k H_k)^-1 A_k converges quadratically to X.
     """
     n = A.shape[0]
-    eye = np.eye(n)
     Ak = A.copy()
     Gk = B @ _solve(R, B.T.copy())
-    Gk = 0.5 * (Gk + Gk.T)
     Hk = 0.5 * (Q + Q.T)
+    W = np.empty((n, n))
+    rhs = np.empty((n, 2 * n))
+    WA = np.empty((n, n))
+    WG = np.empty((n, n))
+    T1 = np.empty((n, n))
+    T2 = np.empty((n, n))
+    H_new = np.empty((n, n))
     for it in range(max_iter):
-        W = eye + Gk @ Hk
-        # W^-1 [A_k, G_k] in one elimination.
-        rhs = np.empty((n, 2 * n))
-        rhs[:, :n] = Ak
-        rhs[:, n:] = Gk
+        _matmul(Gk, Hk, W)
+        for i in range(n):
+            W[i, i] += 1.0
+            for j in range(n):
+                rhs[i, j] = Ak[i, j]
+                rhs[i, n + j] = Gk[i, j]
         S = _solve(W, rhs)
-        WA = S[:, :n]
-        WG = S[:, n:]
-        H_new = Hk + Ak.T @ Hk @ WA
-        G_new = Gk + Ak @ WG @ Ak.T
-        Ak = Ak @ WA
-        H_new = 0.5 * (H_new + H_new.T)
-        G_new = 0.5 * (G_new + G_new.T)
-        diff = np.max(np.abs(H_new - Hk))
-        scale = max(np.max(np.abs(H_new)), 1e-300)
-        Hk = H_new
-        Gk = G_new
-        if diff <= tol * scale:
+        for i in range(n):
+            for j in range(n):
+                WA[i, j] = S[i, j]
+                WG[i, j] = S[i, n + j]
+        # H_{k+1} = H_k + A_k' H_k W^-1 A_k
+        _matmul(Hk, WA, T1)
+        _matmul_tn(Ak, T1, T2)
+        diff = 0.0
+        scale = 0.0
+        for i in range(n):
+            for j in range(n):
+                H_new[i, j] = Hk[i, j] + 0.5 * (T2[i, j] + T2[j, i])
+        for i in range(n):
+            for j in range(n):
+                diff = max(diff, abs(H_new[i, j] - Hk[i, j]))
+                scale = max(scale, abs(H_new[i, j]))
+                Hk[i, j] = H_new[i, j]
+        # G_{k+1} = G_k + A_k W^-1 G_k A_k',  A_{k+1} = A_k W^-1 A_k
+        _matmul_nt(WG, Ak, T1)
+        _matmul(Ak, T1, T2)
+        for i in range(n):
+            for j in range(n):
+                Gk[i, j] += 0.5 * (T2[i, j] + T2[j, i])
+        _matmul(Ak, WA, T1)
+        for i in range(n):
+            for j in range(n):
+                Ak[i, j] = T1[i, j]
+        if diff <= tol * max(scale, 1e-300):
             return Hk, it + 1
         if not np.isfinite(diff):
             break

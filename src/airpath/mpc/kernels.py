@@ -177,3 +177,46 @@ def fill_vectors(flat, P_inf, q_e, r, lin, sx, su, cost, N, x_k, x_prev, r_k, u_
     ie = 4 * N
     q[ie] = cost * lin * sx[0]
     q[ie + 1] = cost * lin * sx[1]
+
+
+@njit(cache=True)
+def read_solution(z, N, su, sx, u_bar, u_lo, u_hi, x_lo, x_hi, tol, plan, eps):
+    """Unscale a QP solution z (4N + 2,).
+
+    Writes plan (N, 2) = du_j [%] (du_0 relative to u_bar (2,)) and eps (2,) [bar, -] >= 0.
+    u_lo, u_hi, x_lo, x_hi (2,) are the scaled bounds and tol the activity tolerance (scaled).
+    Returns (finite, active input rows, active state rows) over the horizon.
+    """
+    iu = 2 * N
+    ie = 4 * N
+    finite = True
+    e0 = max(z[ie], 0.0)
+    e1 = max(z[ie + 1], 0.0)
+    eps[0] = e0 * sx[0]
+    eps[1] = e1 * sx[1]
+    e = (e0, e1)
+    n_u = 0
+    n_x = 0
+    prev0 = u_bar[0]
+    prev1 = u_bar[1]
+    for j in range(N):
+        for c in range(2):
+            v = z[iu + 2 * j + c]
+            if not np.isfinite(v):
+                finite = False
+            if v <= u_lo[c] + tol or v >= u_hi[c] - tol:
+                n_u += 1
+            w = z[2 * j + c]
+            if not np.isfinite(w):
+                finite = False
+            if w + e[c] <= x_lo[c] + tol or w - e[c] >= x_hi[c] - tol:
+                n_x += 1
+        a = z[iu + 2 * j] * su[0]
+        b = z[iu + 2 * j + 1] * su[1]
+        plan[j, 0] = a - prev0
+        plan[j, 1] = b - prev1
+        prev0 = a
+        prev1 = b
+    if not (np.isfinite(e0) and np.isfinite(e1)):
+        finite = False
+    return finite, n_u, n_x

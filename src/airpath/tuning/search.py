@@ -23,14 +23,33 @@ r_vgt by default) are searched in log10 space on the explicit, documented object
 V is zero exactly when every target is met (spec_met); V is an L1 (hinge) penalty, so with
 big_m larger than the trade-off rate between E and V (E is O(0.01-1)) the minimiser of J meets
 the targets first and then minimises tracking error. Zero-size steps (status "zero_step") carry
-no spec and are skipped. The best point is chosen lexicographically: spec met first, then J.
+no spec and are skipped. The best point is chosen lexicographically: spec met first, then
+evaluations that produced a response before failed ones (``on_error="penalise"``), then J.
 
-Search (deterministic for a given seed; repeated points come from a cache and cost nothing):
-the start is evaluated, then ``n_initial`` scrambled-Sobol points over the bounds (seeded),
-then bounded Nelder-Mead (scipy) from the best point, restarted from the best point with a
-halved simplex when a run ends early, until the budget of distinct evaluations is spent or the
-simplex is below ``xatol_log10``. ``method="powell"`` and ``"differential_evolution"`` (seeded,
-polish off) are alternatives.
+Search (deterministic for a given seed; repeated points come from a cache and cost nothing;
+``max_evaluations`` counts distinct calls of evaluate):
+
+* ``method="cobyqa"`` (default): the start is evaluated, then scipy's COBYQA (a bounded,
+  derivative-free trust-region SQP) solves the constrained form of the same problem,
+  min E subject to every signed margin g <= 0 (g_t90 = (t_eff - t90_max)/t90_max,
+  g_os = (overshoot - OS_max)/scale, ...), from the best point so far with an initial trust
+  radius of ``initial_step_log10`` decades. It is restarted from the best point, with the
+  radius halved when a run brought no gain, until the budget is spent or the radius is below
+  ``xatol_log10``.
+* ``method="nelder-mead"`` / ``"powell"``: the same loop on the penalised J (bounded scipy
+  Nelder-Mead with an axis simplex of ``initial_step_log10`` decades, or Powell).
+* ``method="differential_evolution"``: seeded scipy DE (Sobol init, polish off) on J.
+* ``n_initial`` > 0 first evaluates that many scrambled-Sobol points over the bounds (seeded),
+  and the local method starts from the best of them and the start (for DE it sets the
+  population, max(n_initial, 2 d) individuals for d weights).
+
+Defaults (cobyqa, n_initial=4, 1 decade) come from small synthetic closed loops (2x2 plants
+under decentralised PI or rate-based LQ control, 1-2 points, rise and fall, 80 evaluations,
+6 seeds): targets met in 18/18 runs from a sensible start (first met after 3-44 evaluations;
+median J no worse than a 1500-evaluation differential evolution, worst run 1.5 x) and in 5/6
+from a start with all gains at the lower bound. Without the Sobol points COBYQA was a little
+better from a good start and failed from the bad one; Nelder-Mead needed Sobol points to leave
+the start and was somewhat less reliable. A reasonable start matters.
 """
 
 from __future__ import annotations
@@ -295,9 +314,9 @@ def tune_weights(
     log=None,
     label: str = "",
     names: Sequence[str] | None = None,
-    method: str = "nelder-mead",
-    n_initial: int = 8,
-    initial_step_log10: float = 0.5,
+    method: str = "cobyqa",
+    n_initial: int = 4,
+    initial_step_log10: float = 1.0,
     xatol_log10: float = 0.02,
     on_error: str = "raise",
 ) -> TuningResult:
@@ -308,9 +327,10 @@ def tune_weights(
     point). start_log10: {name: log10 value} or a sequence in ``names`` order (default
     PARAMETER_NAMES or the start mapping's keys); bounds_log10: {name: (lo, hi)} or a sequence
     of pairs. max_evaluations counts distinct calls of evaluate (the start included).
+    method, n_initial, initial_step_log10, xatol_log10: see the module docstring.
     log: None, a logging.Logger (info) or a callable(str), told the progress every ~10 % of the
     budget. on_error: "raise" lets an exception of evaluate propagate; "penalise" records it as
-    a non-finite response (J = big_m * CAP * terms) and goes on.
+    a failure worse than any response (E = CAP, V = 2 CAP per step) and goes on.
     """
     if names is None:
         names = tuple(start_log10) if isinstance(start_log10, Mapping) else PARAMETER_NAMES
@@ -335,8 +355,9 @@ def tune_weights(
 
     cache: dict[tuple, tuple[ObjectiveBreakdown, object]] = {}
     history: list[tuple[dict[str, float], float]] = []
-    best = {"key": (True, math.inf), "x": x0, "bd": None, "metrics": None}
+    best = {"key": (True, True, math.inf), "x": x0, "bd": None, "metrics": None}
     n_worst_terms = [1]
+    n_margins = [0]
     next_log = [max(1, math.ceil(budget / 10))]
 
     def weights_of(x) -> dict[str, float]:
@@ -363,9 +384,12 @@ def tune_weights(
             v = 2.0 * CAP * n_worst_terms[0]
             bd = ObjectiveBreakdown(CAP + spec.big_m * v, CAP, v, False, 0, 0, ())
         n_worst_terms[0] = max(n_worst_terms[0], bd.n_terms)
+        if n_margins[0] == 0 and bd.terms:  # the constraint size, from the first success
+            n_margins[0] = 3 * len(bd.terms)
         cache[key] = (bd, metrics)
         history.append((w, bd.objective))
-        k = (not bd.spec_met, bd.objective)
+        # Lexicographic: spec met, then a response at all (not a failed evaluate), then J.
+        k = (not bd.spec_met, not bd.terms, bd.objective)
         if k < best["key"]:
             best.update(key=k, x=x.copy(), bd=bd, metrics=metrics)
         n = len(cache)
@@ -377,8 +401,6 @@ def tune_weights(
 
     def f(x) -> float:
         return get(x).objective
-
-    n_margins = [0]
 
     def margins(x) -> np.ndarray:
         bd = get(x)
@@ -395,7 +417,6 @@ def tune_weights(
     try:
         start_bd = get(x0)
         start_objective = start_bd.objective
-        n_margins[0] = 3 * len(start_bd.terms)
         if method == "differential_evolution":
             d = len(names)
             popsize = max(2, math.ceil(max(n_initial, 2 * d) / d))
@@ -426,6 +447,12 @@ def tune_weights(
                         f, x_start, method="Nelder-Mead", bounds=list(zip(lo, hi, strict=True)),
                         options={"initial_simplex": np.array(simplex), "xatol": xatol_log10,
                                  "fatol": 1e-6, "maxfev": 50 * budget, "maxiter": 50 * budget})
+                elif method == "cobyqa" and n_margins[0] == 0:
+                    # Nothing evaluated successfully yet: no constraint size; use J unconstrained.
+                    optimize.minimize(
+                        f, x_start, method="COBYQA", bounds=list(zip(lo, hi, strict=True)),
+                        options={"initial_tr_radius": step, "final_tr_radius": xatol_log10,
+                                 "maxfev": 50 * budget, "maxiter": 50 * budget})
                 elif method == "cobyqa":
                     # Constrained form: min E s.t. every signed margin <= 0, inside the bounds.
                     optimize.minimize(
@@ -441,7 +468,7 @@ def tune_weights(
                                  "direc": np.eye(len(names)) * step})
                 if not best["key"] < key_before:
                     step /= 2.0  # no gain from this restart: look closer
-            message = "converged (simplex below xatol_log10)"
+            message = "converged (step below xatol_log10)"
     except _BudgetExhausted:
         pass
 
