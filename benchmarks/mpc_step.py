@@ -8,8 +8,11 @@ model (B 20 % larger, A diagonal 2 % slower) and a steady-state-inverse feed-for
 step is the whole controller step (LPV interpolation, terminal DARE, QP update and solve).
 
 In the same run, the very same QPs are solved by
-- the baseline "osqp_setup_each_step": matrices built with scipy.sparse in physical units, DARE
-  by scipy, a new OSQP problem set up (OSQP's own scaling) and solved cold each step;
+- the baseline "osqp_setup_each_step": the same scaled QP and settings, but the model by
+  LPVModel.at, the DARE by scipy, the matrices assembled as scipy CSC and a new OSQP problem set
+  up and solved cold each step;
+- a naive build in physical units (scipy.sparse blocks, OSQP's own scaling and default
+  settings, new setup each step), on the first --naive-steps steps;
 - a condensed formulation (decision variables du, eps; dense P and A) set up once and updated
   in place, on the first --condensed-steps steps.
 A second closed loop with model_refresh_tol > 0 measures the refresh shortcut and its effect on
@@ -167,7 +170,7 @@ def stats(t_ms):
                 max_ms=float(np.max(t_ms)))
 
 
-# -- baseline: new OSQP problem every step ------------------------------------------------------
+# -- baselines: new OSQP problem every step -----------------------------------------------------
 def baseline_qp(lpv, cfg, data):
     """The same QP, built the straightforward way (physical units, scipy.sparse blocks)."""
     x_k, x_prev, r, u_bar, speed, fuel, w = data
@@ -215,21 +218,53 @@ def baseline_qp(lpv, cfg, data):
 
 
 def run_baseline(lpv, cfg, qp_data):
-    """OSQP's defaults except the controller's tolerances and no polishing; warm-started from
-    the previous step's solution (one line, and it helps the baseline a lot)."""
+    """The controller's own scaled QP, but re-created each step: lpv.at, scipy's DARE, the
+    matrices assembled as scipy CSC, a new OSQP problem set up and solved cold (same settings)."""
+    from airpath.mpc.kernels import fill_vectors
+    from airpath.mpc.qp import SparseQPStructure, default_scaling
+
+    settings = cfg.osqp_settings
+    big = float(osqp.constant("OSQP_INFTY"))
+    t_ms, u0, fails = [], [], 0
+    for x_k, x_prev, r, u_bar, speed, fuel, w in qp_data:
+        t = time.perf_counter_ns()
+        loc = lpv.at(speed, fuel)
+        A, B = loc.A, np.ascontiguousarray(loc.B[:, :2])
+        qe, rr = np.array([w.q_p_im, w.q_x_egr]), np.array([w.r_egr, w.r_vgt])
+        sc = default_scaling(cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max, qe, rr)
+        S = SparseQPStructure(cfg.horizon, cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max, sc) \
+            if not run_baseline.cache else run_baseline.cache
+        run_baseline.cache = S
+        Pinf = terminal_cost_reference(A, B, w.Q_e, w.R)
+        P, Acon = S.matrices(A, B, qe, rr, cfg.slack_weight, Pinf)
+        q = np.zeros(S.n)
+        lo = np.maximum(S.l_base, -big)
+        hi = np.minimum(S.u_base, big)
+        fill_vectors(np.r_[A.ravel(), B.ravel()], Pinf, qe, rr, cfg.slack_linear_weight, sc.sx,
+                     sc.su, sc.cost, cfg.horizon, x_k, x_prev, r, u_bar, q, lo, hi)
+        prob = osqp.OSQP()
+        prob.setup(P, q, Acon, lo, hi, **settings)
+        res = prob.solve(raise_error=False)
+        t_ms.append((time.perf_counter_ns() - t) * 1e-6)
+        fails += res.info.status_val != osqp.SolverStatus.OSQP_SOLVED
+        u0.append(np.clip(res.x[S.iu:S.iu + 2] * sc.su, U_MIN, U_MAX))
+    return np.array(t_ms), np.array(u0), fails
+
+
+run_baseline.cache = None   # the pattern (same every step) is not part of the timed work
+
+
+def run_naive(lpv, cfg, qp_data):
+    """Physical units, OSQP's own scaling and defaults (tolerances as the controller)."""
     s = cfg.osqp_settings
     settings = dict(eps_abs=s["eps_abs"], eps_rel=s["eps_rel"], polishing=False, verbose=False)
     t_ms, u0, fails = [], [], 0
-    prev = None
     for data in qp_data:
         t = time.perf_counter_ns()
         P, q, Acon, lo, hi = baseline_qp(lpv, cfg, data)
         prob = osqp.OSQP()
         prob.setup(P, q, Acon, lo, hi, **settings)
-        if prev is not None:
-            prob.warm_start(x=prev[0], y=prev[1])
         res = prob.solve(raise_error=False)
-        prev = (res.x, res.y)
         t_ms.append((time.perf_counter_ns() - t) * 1e-6)
         N = cfg.horizon
         fails += res.info.status_val != osqp.SolverStatus.OSQP_SOLVED
@@ -379,6 +414,7 @@ def main(argv=None):
     ap.add_argument("--main-refresh-tol", type=float, default=0.0,
                     help="model_refresh_tol of the main (timed, reported) run")
     ap.add_argument("--condensed-steps", type=int, default=300)
+    ap.add_argument("--naive-steps", type=int, default=200)
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--only-main", action="store_true",
                     help="time the main run only (for settings sweeps)")
@@ -463,15 +499,28 @@ def main(argv=None):
         bt, bu, bf = run_baseline(lpv, cfg, main_run["qp_data"])
         bst = stats(bt)
         du = np.abs(bu - main_run["u"])
-        print(f"baseline osqp_setup_each_step (scipy.sparse build, scipy DARE, OSQP scaling, "
-              f"cold): median {bst['median_ms']:.3f} ms, p99 {bst['p99_ms']:.3f} ms, failures "
-              f"{bf}; |u0 - controller u0| median {np.median(du):.4f} %, max {du.max():.3f} %")
+        print(f"baseline osqp_setup_each_step (same scaled QP, scipy DARE, CSC assembly, new "
+              f"OSQP setup, cold): median {bst['median_ms']:.3f} ms, p99 {bst['p99_ms']:.3f} ms, "
+              f"failures {bf}; |u0 - controller u0| median {np.median(du):.4f} %, max "
+              f"{du.max():.3f} %")
         result.update(baseline="osqp_setup_each_step", baseline_median_ms=bst["median_ms"],
                       baseline_p99_ms=bst["p99_ms"], baseline_failures=int(bf),
                       speedup_vs_baseline=bst["median_ms"] / st["median_ms"],
                       baseline_u0_diff_median_pct=float(np.median(du)))
     else:
         result.update(baseline=None, baseline_median_ms=None, speedup_vs_baseline=None)
+
+    if args.naive_steps > 0:
+        n = min(args.naive_steps, args.steps)
+        nt, nu_, nf = run_naive(lpv, cfg, main_run["qp_data"][:n])
+        nst = stats(nt)
+        ok = np.isfinite(nu_).all(axis=1)
+        du = np.abs(nu_ - main_run["u"][:n])[ok]
+        print(f"naive (physical units, scipy.sparse blocks, OSQP scaling and defaults, new "
+              f"setup) on {n} steps: median {nst['median_ms']:.3f} ms, p99 {nst['p99_ms']:.3f} "
+              f"ms, failures {nf}; |u0 - controller u0| median {np.median(du):.4f} %")
+        result["naive_physical"] = dict(steps=n, **nst, failures=int(nf),
+                                        u0_diff_median_pct=float(np.median(du)))
 
     if args.condensed_steps > 0:
         n = min(args.condensed_steps, args.steps)

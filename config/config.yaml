@@ -1,6 +1,8 @@
 # The full study: 11 x 9 operating points, 600 s cycle windows, N = 50 at 20 ms.
 # Every value is checked against workflow/schemas/config.schema.yaml before any job runs.
 
+results_dir: results           # every artefact and log lands below this folder
+
 engine:
   parameters_file: resources/engine/parameters.csv  # published Wahlstrom-Eriksson set (13 L)
   displacement_l: 4.5          # rescaled engine (design note: plant-model.md)

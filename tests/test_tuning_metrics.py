@@ -4,6 +4,7 @@ import math
 import warnings
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from airpath.errors import InputError
@@ -12,6 +13,7 @@ from airpath.tuning import (
     continuous_response_time_90,
     continuous_step,
     step_metrics,
+    step_metrics_from_table,
 )
 
 DT = 0.02
@@ -148,3 +150,27 @@ def test_bad_input():
         step_metrics(T[::-1], np.zeros(T.size), 1.0)
     with pytest.raises(InputError):
         step_metrics(T, np.zeros(T.size), 1.0, reference="peak")
+
+
+def test_initial_value_from_pre_step_window():
+    rng = np.random.default_rng(11)
+    y = first_order(2.0, 1.0, 0.3) + rng.normal(0.0, 0.01, T.size)
+    y[T == T[np.argmax(T >= T_STEP)]] = 1.7  # the step-instant sample already moved
+    m = step_metrics(T, y, 1.0, t_step_s=T_STEP, pre_window_s=0.3)
+    assert m.y0 == pytest.approx(2.0, abs=0.01)  # mean of 15 noisy pre-step samples
+    assert step_metrics(T, y, 1.0, t_step_s=T_STEP).y0 == 1.7
+
+
+def test_metrics_from_closed_loop_table():
+    g = DesiredResponse(0.3, 5.0, DT)
+    t = np.arange(-1.0, 4.0, DT)
+    y_p = first_order(1.4, 1.8, 0.4, t=t, t_step=0.0)
+    df = pd.DataFrame({"t_s": t, "p_im_bar": y_p, "p_im_trg_bar": np.where(t >= 0, 1.8, 1.4),
+                       "x_egr": np.full(t.size, 0.1), "x_egr_trg": np.full(t.size, 0.1)})
+    m = step_metrics_from_table(df, "p_im", g)
+    assert m.y0 == 1.4 and m.y1 == 1.8
+    assert m.t90_s == pytest.approx(0.4 * math.log(10.0), abs=1e-3)
+    assert m.tracking_mae > 0
+    assert step_metrics_from_table(df, "x_egr", g).status == "zero_step"
+    with pytest.raises(InputError):
+        step_metrics_from_table(df, "lambda", g)

@@ -12,9 +12,9 @@ wildcard_constraints:
 rule excitation:
     input:
         parameters=config["engine"]["parameters_file"],
-        steady_state="results/plant/steady_state.parquet",
+        steady_state=res("plant/steady_state.parquet"),
     output:
-        "results/excitation/case_{case}.parquet",
+        res("excitation/case_{case}.parquet"),
     params:
         engine=config["engine"],
         numerics=config["numerics"],
@@ -25,7 +25,7 @@ rule excitation:
         mem_mb=4000,
         runtime=30,
     log:
-        "results/logs/excitation/case_{case}.log",
+        res("logs/excitation/case_{case}.log"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -34,17 +34,17 @@ rule excitation:
 
 rule identify:
     input:
-        excitation=lambda wc: f"results/excitation/case_{MODEL_CASE[wc.model]}.parquet",
-        steady_state="results/plant/steady_state.parquet",
+        excitation=lambda wc: res(f"excitation/case_{MODEL_CASE[wc.model]}.parquet"),
+        steady_state=res("plant/steady_state.parquet"),
     output:
-        "results/ident/model_{model}.parquet",
+        res("ident/model_{model}.parquet"),
     params:
         ident=config["ident"],
     resources:
         mem_mb=4000,
         runtime=20,
     log:
-        "results/logs/ident/model_{model}.log",
+        res("logs/ident/model_{model}.log"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -53,13 +53,13 @@ rule identify:
 
 rule lpv:
     input:
-        "results/ident/model_{model}.parquet",
+        res("ident/model_{model}.parquet"),
     output:
-        "results/lpv/model_{model}.parquet",
+        res("lpv/model_{model}.parquet"),
     params:
         grid=config["grid"],
     log:
-        "results/logs/lpv/model_{model}.log",
+        res("logs/lpv/model_{model}.log"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -69,11 +69,11 @@ rule lpv:
 rule validate:
     input:
         parameters=config["engine"]["parameters_file"],
-        trajectory="results/cycles/{cycle}.parquet",
-        lpv=expand("results/lpv/model_{model}.parquet", model=["A", "B", "C"]),
+        trajectory=res("cycles/{cycle}.parquet"),
+        lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
     output:
-        series="results/validation/{cycle}.parquet",
-        table="results/tables/model_validation_{cycle}.csv",
+        series=res("validation/{cycle}.parquet"),
+        table=res("tables/model_validation_{cycle}.csv"),
     params:
         engine=config["engine"],
         numerics=config["numerics"],
@@ -82,7 +82,7 @@ rule validate:
         mem_mb=2000,
         runtime=20,
     log:
-        "results/logs/validation/{cycle}.log",
+        res("logs/validation/{cycle}.log"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -91,15 +91,15 @@ rule validate:
 
 rule figure_ident_point:
     input:
-        case_I="results/excitation/case_I.parquet",
-        case_II="results/excitation/case_II.parquet",
-        models=expand("results/ident/model_{model}.parquet", model=["A", "C"]),
+        case_I=res("excitation/case_I.parquet"),
+        case_II=res("excitation/case_II.parquet"),
+        models=[res("ident/model_A.parquet"), res("ident/model_C.parquet")],
     output:
-        "results/figures/ident_validation_point.png",
+        res("figures/ident_validation_point.png"),
     params:
         point=config["figures"]["ident_point"],
     log:
-        "results/logs/figures/ident_validation_point.log",
+        res("logs/figures/ident_validation_point.log"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -108,11 +108,11 @@ rule figure_ident_point:
 
 rule figure_validation:
     input:
-        "results/validation/{cycle}.parquet",
+        res("validation/{cycle}.parquet"),
     output:
-        "results/figures/model_validation_{cycle}.png",
+        res("figures/model_validation_{cycle}.png"),
     log:
-        "results/logs/figures/model_validation_{cycle}.log",
+        res("logs/figures/model_validation_{cycle}.log"),
     conda:
         "../envs/airpath.yaml"
     script:

@@ -5,7 +5,7 @@ rule steady_state:
     input:
         parameters=config["engine"]["parameters_file"],
     output:
-        "results/plant/steady_state.parquet",
+        res("plant/steady_state.parquet"),
     params:
         engine=config["engine"],
         grid=config["grid"],
@@ -15,7 +15,7 @@ rule steady_state:
         mem_mb=2000,
         runtime=20,
     log:
-        "results/logs/plant/steady_state.log",
+        res("logs/plant/steady_state.log"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -25,9 +25,9 @@ rule steady_state:
 rule cycle:
     input:
         table=lambda wc: config["cycles"][wc.cycle]["file"],
-        steady_state="results/plant/steady_state.parquet",
+        steady_state=res("plant/steady_state.parquet"),
     output:
-        "results/cycles/{cycle}.parquet",
+        res("cycles/{cycle}.parquet"),
     params:
         cycle=lambda wc: config["cycles"][wc.cycle],
         options=config["cycle_options"],
@@ -37,7 +37,7 @@ rule cycle:
         mem_mb=1000,
         runtime=10,
     log:
-        "results/logs/cycles/{cycle}.log",
+        res("logs/cycles/{cycle}.log"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -47,9 +47,9 @@ rule cycle:
 rule step_comparison:
     input:
         parameters=config["engine"]["parameters_file"],
-        steady_state="results/plant/steady_state.parquet",
+        steady_state=res("plant/steady_state.parquet"),
     output:
-        "results/plant/step_thermal_comparison.parquet",
+        res("plant/step_thermal_comparison.parquet"),
     params:
         engine=config["engine"],
         numerics=config["numerics"],
@@ -58,7 +58,7 @@ rule step_comparison:
         mem_mb=1000,
         runtime=10,
     log:
-        "results/logs/plant/step_comparison.log",
+        res("logs/plant/step_comparison.log"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -67,13 +67,13 @@ rule step_comparison:
 
 rule figure_step_comparison:
     input:
-        "results/plant/step_thermal_comparison.parquet",
+        res("plant/step_thermal_comparison.parquet"),
     output:
-        "results/figures/step_thermal_comparison.png",
+        res("figures/step_thermal_comparison.png"),
     params:
         step=config["step_comparison"],
     log:
-        "results/logs/figures/step_thermal_comparison.log",
+        res("logs/figures/step_thermal_comparison.log"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -82,11 +82,11 @@ rule figure_step_comparison:
 
 rule figure_setpoint_maps:
     input:
-        "results/plant/steady_state.parquet",
+        res("plant/steady_state.parquet"),
     output:
-        "results/figures/setpoint_maps.png",
+        res("figures/setpoint_maps.png"),
     log:
-        "results/logs/figures/setpoint_maps.log",
+        res("logs/figures/setpoint_maps.log"),
     conda:
         "../envs/airpath.yaml"
     script:

@@ -16,6 +16,7 @@ definitions:
     items: {type: number, exclusiveMinimum: 0}
     minItems: 2
 properties:
+  results_dir: {type: string, pattern: "^[A-Za-z0-9_./-]+$"}
   engine:
     type: object
     additionalProperties: false
@@ -158,5 +159,5 @@ properties:
         properties:
           speed_rpm: {$ref: "#/definitions/positive"}
           fuel_mm3: {$ref: "#/definitions/positive"}
-required: [engine, numerics, grid, setpoints, step_comparison, cycles, cycle_options, excitation,
+required: [results_dir, engine, numerics, grid, setpoints, step_comparison, cycles, cycle_options, excitation,
            ident, validation, figures]

@@ -54,7 +54,7 @@ class OperatingMaps:
     def lookup(self, speed_rpm, fuel_mm3) -> dict[str, np.ndarray]:
         """Set-points (p_im_bar, x_egr) and feed-forward (u_egr_pct, u_vgt_pct % closed)."""
         pts = self._clamp(speed_rpm, fuel_mm3)
-        return {c: self._interp[c](pts) for c in MAP_COLUMNS}
+        return {c: self._interp[c](pts).reshape(pts.shape[:-1]) for c in MAP_COLUMNS}
 
     def full_load_curve(self, idle_speed_rpm: float, governor_cutoff_rpm: float) -> FullLoadCurve:
         """Full-load torque at the grid speeds (highest fuel), plus the governor line to zero."""

@@ -4,7 +4,12 @@ the six calibration regions and the automatic per-region weight search.
 Pure functions: the closed-loop harness is passed in as a callable to :func:`tune_weights`.
 """
 
-from airpath.tuning.metrics import StepMetrics, step_metrics
+from airpath.tuning.metrics import (
+    OUTPUT_COLUMNS,
+    StepMetrics,
+    step_metrics,
+    step_metrics_from_table,
+)
 from airpath.tuning.regions import (
     REGION_LABELS,
     REGION_NAMES,
@@ -37,6 +42,7 @@ from airpath.tuning.search import (
 
 __all__ = [
     "OUTPUTS",
+    "OUTPUT_COLUMNS",
     "PARAMETER_NAMES",
     "REGIONS",
     "REGION_LABELS",
@@ -59,6 +65,7 @@ __all__ = [
     "region_at",
     "representative_points",
     "step_metrics",
+    "step_metrics_from_table",
     "time_constant_for_response_time",
     "tune_weights",
 ]

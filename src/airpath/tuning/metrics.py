@@ -2,9 +2,11 @@
 
 Definitions (all times measured from the step instant t_step; S = y_ref - y0 the step):
 
-* y0, the initial value: the response at the step instant (the first sample with t >= t_step,
-  which a causal loop cannot have moved yet), averaged with earlier samples over
-  ``pre_window_s``; or given explicitly (e.g. the old target).
+* y0, the initial value: given explicitly (e.g. the target before the step, where a settled
+  loop sits); else with ``pre_window_s`` > 0 the mean response over the samples in
+  [t_step - pre_window_s, t_step) (use that with noise or when the recorded sample at t_step
+  may already include the step's effect); else the response at the step instant (the first
+  sample with t >= t_step).
 * progress p(t) = (y(t) - y0) / S: 0 before the step, 1 at the reference. Rising and falling
   steps are thus handled alike. The reference y_ref is the target y1 (default) or the measured
   final value (``reference="final"``).
@@ -138,8 +140,9 @@ def step_metrics(
 
     ys = uniform_filter1d(yv, int(smooth_samples), mode="nearest") if smooth_samples > 1 else yv
     if y0 is None:
-        pre = (t >= t_step - float(pre_window_s) - 1e-12) & (np.arange(t.size) <= k_step)
-        y0_val = float(ys[pre].mean())
+        # From the raw response: a centred average would mix post-step samples into y0.
+        pre = (t >= t_step - float(pre_window_s) - 1e-12) & (np.arange(t.size) < k_step)
+        y0_val = float(yv[pre].mean()) if pre_window_s > 0 and pre.any() else float(yv[k_step])
     else:
         y0_val = float(y0)
     tol = 1e-9 * max(1.0, abs(y0_val), abs(y1)) if min_step is None else float(min_step)
@@ -203,3 +206,36 @@ def step_metrics(
         tracking_mae_norm=mae / abs(step_target),
         window_s=window_s,
     )
+
+
+# Response and target columns of the closed-loop tables (airpath.closed_loop).
+OUTPUT_COLUMNS = {"p_im": ("p_im_bar", "p_im_trg_bar"), "x_egr": ("x_egr", "x_egr_trg")}
+
+
+def step_metrics_from_table(df, output: str, desired: DesiredResponse | None = None, *,
+                            t_step_s: float = 0.0, y0_from: str = "target",
+                            **kwargs) -> StepMetrics:
+    """:func:`step_metrics` of one output of a closed-loop table (columns t_s and
+    OUTPUT_COLUMNS[output]): the target after the step is its value in the last row, y0 the
+    target just before t_step_s (``y0_from="target"``, where a settled loop sits) or measured
+    (``"response"``, see step_metrics). Other keyword arguments go to step_metrics.
+    """
+    if output not in OUTPUT_COLUMNS:
+        raise InputError("closed-loop table", "output", f"one of {sorted(OUTPUT_COLUMNS)}",
+                         output)
+    y_col, r_col = OUTPUT_COLUMNS[output]
+    for col in ("t_s", y_col, r_col):
+        if col not in df.columns:
+            raise InputError("closed-loop table", col, "column present", "missing")
+    if y0_from not in ("target", "response"):
+        raise InputError("closed-loop table", "y0_from", "'target' or 'response'", y0_from)
+    t = df["t_s"].to_numpy(float)
+    r = df[r_col].to_numpy(float)
+    before = t < float(t_step_s) - 1e-12
+    y0 = None
+    if y0_from == "target":
+        if not before.any():
+            raise InputError("closed-loop table", "t_s", "samples before the step", t_step_s)
+        y0 = float(r[before][-1])
+    return step_metrics(t, df[y_col].to_numpy(float), float(r[-1]), t_step_s=t_step_s, y0=y0,
+                        desired=desired, **kwargs)

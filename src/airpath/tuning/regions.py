@@ -94,8 +94,10 @@ class RegionTable:
         if not np.isin(self.regions, REGIONS).all():
             raise InputError("region table", "regions", "values in 1..6")
         # Midpoints between nodes and plain lists: the per-step scalar look-up is two bisects.
-        self._s_mid = list(0.5 * (self.speed_grid_rpm[1:] + self.speed_grid_rpm[:-1]))
-        self._f_mid = list(0.5 * (self.fuel_grid_mm3[1:] + self.fuel_grid_mm3[:-1]))
+        self._s_mid_arr = 0.5 * (self.speed_grid_rpm[1:] + self.speed_grid_rpm[:-1])
+        self._f_mid_arr = 0.5 * (self.fuel_grid_mm3[1:] + self.fuel_grid_mm3[:-1])
+        self._s_mid = [float(v) for v in self._s_mid_arr]
+        self._f_mid = [float(v) for v in self._f_mid_arr]
         self._rows = [list(map(int, row)) for row in self.regions]
 
     def nearest_index(self, speed_rpm: float, fuel_mm3: float) -> tuple[int, int]:
@@ -148,15 +150,17 @@ class RegionTable:
 def region_at(speed_rpm, fuel_mm3, table: RegionTable):
     """Region of the nearest grid node of (speed [rpm], fuel [mm^3/stroke]).
 
-    Scalars give an int (two bisects, no numpy: cheap enough for every control step); arrays
-    (broadcast together) give an int array. Outside the grid the edge node is nearest.
+    Scalars give an int (two bisects, no numpy: ~0.3 us, cheap enough for every control step);
+    arrays (broadcast together) give an int array. Outside the grid the edge node is nearest.
     Nearest is per axis, which is the nearest node for any per-axis scaling of the distance.
     """
+    if isinstance(speed_rpm, int | float) and isinstance(fuel_mm3, int | float):
+        return table.lookup(speed_rpm, fuel_mm3)  # np.float64 is a float: also this path
     if np.ndim(speed_rpm) == 0 and np.ndim(fuel_mm3) == 0:
         return table.lookup(float(speed_rpm), float(fuel_mm3))
     s, f = np.broadcast_arrays(np.asarray(speed_rpm, float), np.asarray(fuel_mm3, float))
-    i = np.searchsorted(np.asarray(table._s_mid), s, side="left")
-    j = np.searchsorted(np.asarray(table._f_mid), f, side="left")
+    i = np.searchsorted(table._s_mid_arr, s, side="left")
+    j = np.searchsorted(table._f_mid_arr, f, side="left")
     return table.regions[i, j]
 
 
