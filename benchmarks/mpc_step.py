@@ -10,7 +10,8 @@ step is the whole controller step (LPV interpolation, terminal DARE, QP update a
 In the same run, the very same QPs are solved by
 - the baseline "osqp_setup_each_step": the same scaled QP and settings, but the model by
   LPVModel.at, the DARE by scipy, the matrices assembled as scipy CSC and a new OSQP problem set
-  up and solved cold each step;
+  up and solved cold each step (replayed after the closed loop, or with --interleave right after
+  each controller step);
 - a naive build in physical units (scipy.sparse blocks, OSQP's own scaling and default
   settings, new setup each step), on the first --naive-steps steps;
 - a condensed formulation (decision variables du, eps; dense P and A) set up once and updated
@@ -121,8 +122,12 @@ def weights_at(speed):
 
 
 # -- closed loop -----------------------------------------------------------------------------
-def closed_loop(lpv, cfg, speed, fuel, offsets, record=False):
-    """Run the controller on the plant. Returns a dict of per-step arrays."""
+def closed_loop(lpv, cfg, speed, fuel, offsets, record=False, baseline=False):
+    """Run the controller on the plant. Returns a dict of per-step arrays.
+
+    record: keep each step's QP data; baseline: also solve each step's QP with Baseline right
+    after the controller step, so both see the same machine load.
+    """
     T = speed.size
     mpc = RateBasedMPC(lpv, cfg, weights_at(speed[0]))
     plant = Plant(lpv)
@@ -137,15 +142,19 @@ def closed_loop(lpv, cfg, speed, fuel, offsets, record=False):
     out = {k: np.zeros(T) for k in ("t_ms", "iters", "refreshed", "fallback")}
     out.update(x=np.zeros((T, 2)), r=np.zeros((T, 2)), u=np.zeros((T, 2)))
     qp_data = []
+    base = None
+    if baseline:
+        base = Baseline(lpv, cfg, weights_at(speed[0]))
+        out.update(base_ms=np.zeros(T), base_u=np.zeros((T, 2)), base_ok=np.zeros(T, bool))
     gc.collect()
     for k in range(T):
         r = setpoint(lpv, offsets[k], speed[k], fuel[k])
         uff = feed_forward(lpv, r, speed[k], fuel[k])
         w = weights_at(speed[k])
-        if record:
+        if record or base is not None:
             x_prev, u_prev, uff_prev = mpc.memory
-            qp_data.append((x.copy(), x_prev, r.copy(), u_prev + uff - uff_prev, speed[k],
-                            fuel[k], w))
+            data = (x.copy(), x_prev, r.copy(), u_prev + uff - uff_prev, speed[k], fuel[k], w)
+            qp_data.append(data)
         t = time.perf_counter_ns()
         u, d = mpc.step(x, r, uff, speed[k], fuel[k], weights=w)
         out["t_ms"][k] = (time.perf_counter_ns() - t) * 1e-6
@@ -153,6 +162,8 @@ def closed_loop(lpv, cfg, speed, fuel, offsets, record=False):
         out["refreshed"][k] = d.model_refreshed
         out["fallback"][k] = d.fallback
         out["x"][k], out["r"][k], out["u"][k] = x, r, u
+        if base is not None:
+            out["base_ms"][k], out["base_u"][k], out["base_ok"][k] = base.step(data)
         x = plant.step(x, u, speed[k], fuel[k])
     out["failures"] = mpc.failures
     out["qp_data"] = qp_data
@@ -217,41 +228,55 @@ def baseline_qp(lpv, cfg, data):
     return sp.triu(P, format="csc"), q, Acon, lo, hi
 
 
-def run_baseline(lpv, cfg, qp_data):
+class Baseline:
     """The controller's own scaled QP, but re-created each step: lpv.at, scipy's DARE, the
-    matrices assembled as scipy CSC, a new OSQP problem set up and solved cold (same settings)."""
-    from airpath.mpc.kernels import fill_vectors
-    from airpath.mpc.qp import SparseQPStructure, default_scaling
+    matrices assembled as scipy CSC, a new OSQP problem set up and solved cold (the
+    controller's settings unless given)."""
 
-    settings = cfg.osqp_settings
-    big = float(osqp.constant("OSQP_INFTY"))
-    t_ms, u0, fails = [], [], 0
-    for x_k, x_prev, r, u_bar, speed, fuel, w in qp_data:
+    def __init__(self, lpv, cfg, w0, settings=None):
+        from airpath.mpc.qp import SparseQPStructure, default_scaling
+
+        self.lpv, self.cfg = lpv, cfg
+        self.settings = settings or cfg.osqp_settings
+        self.big = float(osqp.constant("OSQP_INFTY"))
+        # Pattern and scaling are fixed by the first weights, as in the controller; building
+        # the pattern is not part of the timed work.
+        self.sc = default_scaling(cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max,
+                                  [w0.q_p_im, w0.q_x_egr], [w0.r_egr, w0.r_vgt])
+        self.S = SparseQPStructure(cfg.horizon, cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max,
+                                   self.sc)
+
+    def step(self, data):
+        """(milliseconds, u_0 (2,), solved) for one recorded QP."""
+        from airpath.mpc.kernels import fill_vectors
+
+        x_k, x_prev, r, u_bar, speed, fuel, w = data
+        cfg, S, sc = self.cfg, self.S, self.sc
         t = time.perf_counter_ns()
-        loc = lpv.at(speed, fuel)
+        loc = self.lpv.at(speed, fuel)
         A, B = loc.A, np.ascontiguousarray(loc.B[:, :2])
         qe, rr = np.array([w.q_p_im, w.q_x_egr]), np.array([w.r_egr, w.r_vgt])
-        sc = default_scaling(cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max, qe, rr)
-        S = SparseQPStructure(cfg.horizon, cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max, sc) \
-            if not run_baseline.cache else run_baseline.cache
-        run_baseline.cache = S
         Pinf = terminal_cost_reference(A, B, w.Q_e, w.R)
         P, Acon = S.matrices(A, B, qe, rr, cfg.slack_weight, Pinf)
         q = np.zeros(S.n)
-        lo = np.maximum(S.l_base, -big)
-        hi = np.minimum(S.u_base, big)
+        lo = np.maximum(S.l_base, -self.big)
+        hi = np.minimum(S.u_base, self.big)
         fill_vectors(np.r_[A.ravel(), B.ravel()], Pinf, qe, rr, cfg.slack_linear_weight, sc.sx,
                      sc.su, sc.cost, cfg.horizon, x_k, x_prev, r, u_bar, q, lo, hi)
         prob = osqp.OSQP()
-        prob.setup(P, q, Acon, lo, hi, **settings)
+        prob.setup(P, q, Acon, lo, hi, **self.settings)
         res = prob.solve(raise_error=False)
-        t_ms.append((time.perf_counter_ns() - t) * 1e-6)
-        fails += res.info.status_val != osqp.SolverStatus.OSQP_SOLVED
-        u0.append(np.clip(res.x[S.iu:S.iu + 2] * sc.su, U_MIN, U_MAX))
-    return np.array(t_ms), np.array(u0), fails
+        t_ms = (time.perf_counter_ns() - t) * 1e-6
+        u0 = np.clip(res.x[S.iu:S.iu + 2] * sc.su, U_MIN, U_MAX)
+        return t_ms, u0, res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
 
 
-run_baseline.cache = None   # the pattern (same every step) is not part of the timed work
+def run_baseline(lpv, cfg, qp_data, settings=None):
+    """Baseline.step over recorded QPs: (milliseconds (n,), u_0 (n, 2), failures)."""
+    b = Baseline(lpv, cfg, qp_data[0][6], settings)
+    out = [b.step(d) for d in qp_data]
+    return (np.array([o[0] for o in out]), np.array([o[1] for o in out]),
+            sum(not o[2] for o in out))
 
 
 def run_naive(lpv, cfg, qp_data):
@@ -415,7 +440,12 @@ def main(argv=None):
                     help="model_refresh_tol of the main (timed, reported) run")
     ap.add_argument("--condensed-steps", type=int, default=300)
     ap.add_argument("--naive-steps", type=int, default=200)
+    ap.add_argument("--exact-steps", type=int, default=500,
+                    help="steps whose QP is also solved exactly, to measure the solver error")
     ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--interleave", action="store_true",
+                    help="solve each baseline QP right after the controller step (both then see "
+                         "the same load, and the controller a cache the baseline has churned)")
     ap.add_argument("--only-main", action="store_true",
                     help="time the main run only (for settings sweeps)")
     ap.add_argument("--warm-start", default="shift", choices=("shift", "previous", "none"))
@@ -442,7 +472,8 @@ def main(argv=None):
           f"{cfg.horizon}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     print(f"OSQP settings: {cfg.osqp_settings}")
 
-    main_run = closed_loop(lpv, cfg, speed, fuel, offsets, record=True)
+    main_run = closed_loop(lpv, cfg, speed, fuel, offsets, record=True,
+                           baseline=args.interleave and not args.no_baseline)
     st = stats(main_run["t_ms"])
     rm = tracking(main_run, 50)
     print(f"controller (sparse, in-place, refresh tol {cfg.model_refresh_tol}): median "
@@ -456,6 +487,23 @@ def main(argv=None):
                   rms_error_p_im_bar=float(rm[0]), rms_error_x_egr=float(rm[1]),
                   model_refresh_tol=cfg.model_refresh_tol,
                   load_average=float(os.getloadavg()[0]))
+
+    # Solver accuracy: the controller's first moves against the same QPs solved to 1e-9 with
+    # polishing.
+    n = min(args.exact_steps, args.steps)
+    if n > 0:
+        exact = dict(cfg.osqp_settings, eps_abs=1e-9, eps_rel=1e-9, max_iter=100000,
+                     time_limit=100.0, polishing=True, check_termination=25)
+        _, eu, ef = run_baseline(lpv, cfg, main_run["qp_data"][:n], exact)
+        du = np.abs(eu - main_run["u"][:n]).max(axis=1)
+        ok = ~main_run["fallback"][:n].astype(bool)
+        du = du[ok]
+        print(f"first move vs the exact QP solution ({n} steps, exact solve failures {ef}): "
+              f"median {np.median(du):.4f} %, p99 {np.percentile(du, 99):.4f} %, max "
+              f"{du.max():.4f} %")
+        result["u0_error_vs_exact"] = dict(steps=n, median_pct=float(np.median(du)),
+                                           p99_pct=float(np.percentile(du, 99)),
+                                           max_pct=float(du.max()))
 
     if args.only_main:
         print(json.dumps(result))
@@ -496,7 +544,11 @@ def main(argv=None):
         u_diff_max_pct=float(du.max()), u_diff_mean_pct=float(du.mean()))
 
     if not args.no_baseline:
-        bt, bu, bf = run_baseline(lpv, cfg, main_run["qp_data"])
+        if args.interleave:
+            bt, bu = main_run["base_ms"], main_run["base_u"]
+            bf = int(np.sum(~main_run["base_ok"]))
+        else:
+            bt, bu, bf = run_baseline(lpv, cfg, main_run["qp_data"])
         bst = stats(bt)
         du = np.abs(bu - main_run["u"])
         print(f"baseline osqp_setup_each_step (same scaled QP, scipy DARE, CSC assembly, new "

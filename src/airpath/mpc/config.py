@@ -13,15 +13,22 @@ import numpy as np
 
 from airpath.errors import InputError
 
-# Real-time defaults, chosen by benchmarks/mpc_step.py on this machine (see the module report):
-# tolerances are on the internally scaled problem (states and inputs scaled to their bound
-# ranges), so 1e-3 is about 0.1 % of an input range; a termination check every 5 iterations costs
-# less than the iterations it saves; the cap bounds the worst case well inside the 20 ms period.
+# Real-time defaults, chosen with benchmarks/mpc_step.py on this machine. Tolerances apply to
+# the internally scaled problem (states and inputs scaled to their bound ranges): with 1e-3 the
+# first move is within 0.003 % (median; 0.3 % at p99) of an input range of the exact QP solution
+# and the closed-loop RMS tracking error is within 0.1 % of a run at 1e-7; 1e-4 needs too many
+# iterations for the cap. alpha 1.0 would halve the median iterations but makes the first move
+# 4x less accurate (a visible limit cycle of the inputs at small move weights). The residual-only
+# termination test (no duality-gap test) shortens the long tails; a check every 5 iterations
+# costs less than it saves. OSQP's own Ruiz scaling is off: the problem is scaled already, and
+# OSQP would redo the equilibration on every matrix update. The caps bound the worst case (200
+# iterations, about 1 ms) well inside the 20 ms period; a capped solve falls back safely.
 DEFAULT_OSQP: dict[str, Any] = {
     "eps_abs": 1e-3,
     "eps_rel": 1e-3,
     "max_iter": 200,
     "check_termination": 5,
+    "check_dualgap": False,
     "polishing": False,
     "warm_starting": True,
     "adaptive_rho": True,
@@ -34,7 +41,7 @@ DEFAULT_OSQP: dict[str, Any] = {
 }
 _OSQP_KEYS = set(DEFAULT_OSQP) | {
     "sigma", "eps_prim_inf", "eps_dual_inf", "scaled_termination", "adaptive_rho_fraction",
-    "adaptive_rho_tolerance", "delta", "polish_refine_iter", "rho_is_vec", "check_dualgap",
+    "adaptive_rho_tolerance", "delta", "polish_refine_iter", "rho_is_vec",
 }
 WARM_START_MODES = ("shift", "previous", "none")
 SOURCE = "config mpc"

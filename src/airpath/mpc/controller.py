@@ -30,8 +30,9 @@ class StepDiagnostics(NamedTuple):
     """What one controller step did.
 
     solve_time_ms: wall time of the whole step [ms]; osqp_time_ms: OSQP's own solve time [ms];
-    iterations: ADMM iterations; status/status_val: OSQP status text and code ("not run" / 0
-    when the QP was skipped); solved: the QP solution was applied; slack: eps (2,) [bar, -];
+    iterations: ADMM iterations; status/status_val: OSQP status text and code ("invalid
+    input" / 0 when a non-finite input skipped the QP, "solver error: ..." / -1 when OSQP
+    raised); solved: the QP solution was applied; slack: eps (2,) [bar, -];
     n_active_input_bounds / n_active_state_bounds: bound rows active over the horizon;
     fallback: the shifted previous plan (or a hold) was applied instead; model_refreshed: A, B
     and the terminal cost were recomputed this step.
@@ -99,6 +100,10 @@ class RateBasedMPC:
     lpv: airpath.lpv.LPVModel with 2 inputs (Models A, B) or 3 (Model C; the fuel column of B
     is dropped because fuel is fixed over the horizon). The controller keeps x_{k-1}, u_{k-1}
     and u_ff_{k-1}; call reset() before the first step.
+
+    Counters since reset(): failures (fallback events), steps, refreshes (model and terminal
+    cost recomputed), dare_failures; setups counts OSQP setups (always 1). cfg.dt_s must be the
+    LPV model's sample time (the model is used as identified, not resampled).
     """
 
     def __init__(self, lpv: LPVModel, cfg: MPCConfig, weights: MPCWeights):
@@ -124,8 +129,6 @@ class RateBasedMPC:
                                     self.scaling)
         self._u_min = np.asarray(cfg.u_min, float)
         self._u_max = np.asarray(cfg.u_max, float)
-        self._x_min = np.asarray(cfg.x_min, float)
-        self._x_max = np.asarray(cfg.x_max, float)
         q = self.qp
         self._Ax = np.empty(q.A_map[0].shape[0])
         self._Px = np.empty(q.P_map[0].shape[0])
@@ -146,6 +149,7 @@ class RateBasedMPC:
         self._prob = osqp.OSQP()
         self._prob.setup(P, self._q, A, self._l, self._u, **cfg.osqp_settings)
         self._solver = _Solver(self._prob)
+        self.setups = 1   # OSQP setups done by this controller; stays 1 (values change in place)
         self._su_lo = q.l_base[q.r_u:q.r_u + 2].copy()
         self._su_hi = q.u_base[q.r_u:q.r_u + 2].copy()
         self._sx_lo = q.l_base[q.r_xlo:q.r_xlo + 2].copy()
@@ -156,6 +160,10 @@ class RateBasedMPC:
         self._zeros_m = np.zeros(q.m)
         self.failures = 0
         self.steps = 0
+        self.refreshes = 0
+        self.dare_failures = 0
+        self._z_prev = None
+        self._plan = np.zeros((self.N, 2))
         self._ready = False
 
     # -- state ------------------------------------------------------------------------------
@@ -183,6 +191,28 @@ class RateBasedMPC:
         self.steps = 0
         self.refreshes = 0
         self._ready = True
+
+    def update_osqp_settings(self, **settings):
+        """Change OSQP settings that need no new setup (tolerances, max_iter, time_limit, ...)."""
+        cfg = self.cfg.with_osqp(**settings)   # validates
+        self._prob.update_settings(**settings)
+        self.cfg = cfg
+
+    @property
+    def last_solution(self) -> dict[str, np.ndarray] | None:
+        """The last accepted QP solution in physical units, or None before the first one.
+
+        x (N, 2) predicted x_1..x_N [bar, -], u (N, 2) planned u_0..u_{N-1} [%], du (N, 2) [%],
+        eps (2,) slack [bar, -].
+        """
+        if self._z_prev is None:
+            return None
+        q, sc = self.qp, self.scaling
+        z = self._z_prev
+        return {"x": z[q.ix:q.iu].reshape(self.N, 2) * sc.sx,
+                "u": z[q.iu:q.ie].reshape(self.N, 2) * sc.su,
+                "du": self._plan.copy(),
+                "eps": np.maximum(z[q.ie:], 0.0) * sc.sx}
 
     @property
     def memory(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -257,22 +287,31 @@ class RateBasedMPC:
         if weights is not None and weights != self.weights:
             self._set_weights(weights)
             self._rho_applied = None
-        if self._needs_refresh(speed, fuel) and self._refresh(speed, fuel) >= 0:
-            # (A failed DARE keeps the last good model and terminal cost.)
-            self._solver.update_mat(self._Px, self._Ax)
-            self._rho_applied = (speed, fuel)
-            self.refreshes += 1
-            refreshed = True
         sc = self.scaling
-        fill_vectors(self._flat, self._P_inf, self._qe, self._r, self._lin, sc.sx, sc.su,
-                     sc.cost, self.N, x_k, self._x_prev, r_k, u_bar, self._q, self._l, self._u)
-        self._solver.update_vec(self._q, self._l, self._u)
-        mode = self.cfg.warm_start
-        if mode == "shift" and self._z_prev is not None:
-            self._solver.warm_start(self._z_prev[self.qp.shift_z], self._y_prev[self.qp.shift_y])
-        elif mode == "none":
-            self._solver.warm_start(self._zeros_n, self._zeros_m)
-        z, y, status_val, status, iters, osqp_s = self._solver.solve()
+        try:
+            if self._needs_refresh(speed, fuel):
+                if self._refresh(speed, fuel) >= 0:
+                    self._solver.update_mat(self._Px, self._Ax)
+                    self._rho_applied = (speed, fuel)
+                    self.refreshes += 1
+                    refreshed = True
+                else:   # keep the last good model and terminal cost
+                    self.dare_failures += 1
+            fill_vectors(self._flat, self._P_inf, self._qe, self._r, self._lin, sc.sx, sc.su,
+                         sc.cost, self.N, x_k, self._x_prev, r_k, u_bar, self._q, self._l,
+                         self._u)
+            self._solver.update_vec(self._q, self._l, self._u)
+            mode = self.cfg.warm_start
+            if mode == "shift" and self._z_prev is not None:
+                self._solver.warm_start(self._z_prev[self.qp.shift_z],
+                                        self._y_prev[self.qp.shift_y])
+            elif mode == "none":
+                self._solver.warm_start(self._zeros_n, self._zeros_m)
+            z, y, status_val, status, iters, osqp_s = self._solver.solve()
+        except (ValueError, RuntimeError, osqp.OSQPException) as exc:
+            # e.g. a KKT matrix OSQP cannot factorise: the engine still gets a safe input.
+            return self._fallback(t0, u_bar, f"solver error: {exc}", -1, 0, refreshed, x_k,
+                                  u_ff_k)
         ok = status_val == _SOLVED or (self.cfg.accept_inaccurate
                                        and status_val == _SOLVED_INACCURATE)
         if ok:

@@ -1,10 +1,11 @@
 """Compiled solver for the study's terminal-cost DARE (structure-preserving doubling).
 
 The DARE is posed on ([A 0; A I], [B; B], blkdiag(0, Q_e), R), i.e. 4 states and 2 inputs.
-scipy.linalg.solve_discrete_are takes ~0.2 ms for it (QZ decomposition plus Python overhead);
-the doubling iteration below is a few 4x4 products per step, converges quadratically, and runs
-in microseconds, so the terminal cost can follow rho every control step. It is checked against
-scipy in tests/test_mpc.py.
+scipy.linalg.solve_discrete_are takes 0.2 to 0.5 ms for it here (QZ decomposition and Python
+overhead); the doubling iteration below is a few 4x4 products per iteration, converges
+quadratically (5 to 13 iterations for the weights tried) and takes about 8 us including the
+call, so the terminal cost can follow rho every control step without a precomputed table. It
+is checked against scipy on every grid node in tests/test_mpc.py.
 """
 
 from __future__ import annotations

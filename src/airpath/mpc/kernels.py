@@ -112,14 +112,16 @@ def refresh_values(table, speed_grid, fuel_grid, speed, fuel, q_e, r, mu,
 
     table (n_speed, n_fuel, 8) [A row-major, B (first two input columns) row-major]; flat (8,)
     receives the interpolated [A, B], P_inf (4, 4) the DARE solution, Ax/Px the QP values.
-    Returns the DARE iteration count (-1: did not converge; nothing but flat is written then).
+    Returns the DARE iteration count (-1: did not converge; nothing is written then).
     """
-    interp_model(table, speed_grid, fuel_grid, speed, fuel, flat)
-    A = flat[:4].copy().reshape(2, 2)
-    B = flat[4:].copy().reshape(2, 2)
+    new = np.empty(8)
+    interp_model(table, speed_grid, fuel_grid, speed, fuel, new)
+    A = new[:4].copy().reshape(2, 2)
+    B = new[4:].copy().reshape(2, 2)
     P, it = error_dare(A, B, q_e, r)
     if it < 0:
         return it
+    flat[:] = new
     for a in range(4):
         for b in range(4):
             P_inf[a, b] = P[a, b]
@@ -220,3 +222,4 @@ def read_solution(z, N, su, sx, u_bar, u_lo, u_hi, x_lo, x_hi, tol, plan, eps):
     if not (np.isfinite(e0) and np.isfinite(e1)):
         finite = False
     return finite, n_u, n_x
+

@@ -19,7 +19,7 @@ eps >= 0.
 
 Every value of P and A is affine in a short parameter vector (the model's A, B entries for the
 constraint matrix; the weights and the terminal block T' P_inf T for the cost), so the values
-are refreshed by `assemble` in `kernels.py` without touching the pattern.
+are refreshed by `kernels.refresh_values` without touching the pattern.
 """
 
 from __future__ import annotations

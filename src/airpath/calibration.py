@@ -1,0 +1,121 @@
+"""The study's calibration experiment (its Section IV) on the closed loop: fuel steps up and
+down from the nominal fuel at a region's representative points, with the Case II plant, the
+MPC of one model and the feed-forward and set-point maps; metrics against the desired G(z).
+
+Any controller with the harness protocol can be calibrated the same way (``make_controller``),
+which is how the PI baseline gets the same procedure and specification as the MPC.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from airpath.closed_loop import Controller, run_closed_loop, step_trajectory
+from airpath.engine.params import EngineParams
+from airpath.engine.steady_state import equilibrium
+from airpath.engine.torque import OperatingMaps
+from airpath.errors import InputError
+from airpath.tuning.metrics import StepMetrics, step_metrics_from_table
+from airpath.tuning.regions import OperatingPoint
+from airpath.tuning.response import DesiredResponse
+from airpath.tuning.search import TuningResult
+
+CASES = ("rise", "fall")
+OUTPUT_NAMES = ("p_im", "x_egr")
+
+
+@dataclass(frozen=True)
+class StepExperiment:
+    """Fuel steps of ``fuel_step_mm3`` up ('rise') and down ('fall') from the nominal fuel,
+    clamped to the grid; ``t_before_s`` of steady operation, ``t_after_s`` of response."""
+
+    fuel_step_mm3: float = 10.0
+    t_before_s: float = 0.5
+    t_after_s: float = 3.0
+
+    def __post_init__(self):
+        if not self.fuel_step_mm3 > 0:
+            raise InputError("config: tuning", "fuel_step_mm3", "a positive step", self.fuel_step_mm3)
+        if not (self.t_before_s > 0 and self.t_after_s > 0):
+            raise InputError("config: tuning", "t_before_s/t_after_s", "positive durations")
+
+
+@dataclass
+class StepCase:
+    point: OperatingPoint
+    case: str
+    traj: pd.DataFrame
+    x0: np.ndarray
+
+
+def step_cases(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],
+               exp: StepExperiment, dt_s: float) -> list[StepCase]:
+    """The trajectories (and starting equilibria) of every (point, rise/fall) step."""
+    f_lo, f_hi = maps.fuel_grid_mm3[0], maps.fuel_grid_mm3[-1]
+    out = []
+    for pt in points:
+        look = maps.lookup(pt.speed_rpm, pt.fuel_mm3)
+        x0 = equilibrium(params, pt.speed_rpm, pt.fuel_mm3, float(look["u_egr_pct"]),
+                         float(look["u_vgt_pct"])).x
+        for case, sign in (("rise", 1.0), ("fall", -1.0)):
+            f1 = float(np.clip(pt.fuel_mm3 + sign * exp.fuel_step_mm3, f_lo, f_hi))
+            traj = step_trajectory(maps, pt.speed_rpm, pt.fuel_mm3, f1, exp.t_before_s,
+                                   exp.t_after_s, dt_s)
+            out.append(StepCase(pt, case, traj, x0))
+    return out
+
+
+def step_response_metrics(df: pd.DataFrame, desired: dict[str, DesiredResponse]
+                          ) -> dict[str, StepMetrics]:
+    """Response time, overshoot, steady-state and tracking errors of both outputs."""
+    return {o: step_metrics_from_table(df, o, desired[o], t_step_s=0.0) for o in OUTPUT_NAMES}
+
+
+def make_evaluate(params: EngineParams, cases: list[StepCase],
+                  make_controller: Callable[[dict[str, float]], Controller],
+                  desired: dict[str, DesiredResponse], dt_s: float, substeps: int):
+    """evaluate(weights) for airpath.tuning.tune_weights: one closed-loop run per case; returns
+    [{output: {case: StepMetrics}} per point], the layout the search expects."""
+
+    def evaluate(weights: dict[str, float]):
+        per_point: dict[tuple, dict] = {}
+        for c in cases:
+            df = run_closed_loop(params, c.traj, make_controller(weights), dt_s, substeps,
+                                 x0=c.x0)
+            m = step_response_metrics(df, desired)
+            slot = per_point.setdefault((c.point.i_speed, c.point.j_fuel),
+                                        {o: {} for o in OUTPUT_NAMES})
+            for o in OUTPUT_NAMES:
+                slot[o][c.case] = m[o]
+        return list(per_point.values())
+
+    return evaluate
+
+
+def result_row(model: str, region: int, result: TuningResult,
+               points: list[OperatingPoint]) -> dict:
+    """One row of results/tuning/weights.parquet: weights, achieved worst-case response times
+    and overshoots over the representative points, spec_met and search statistics."""
+    row = {"model": model, "region": int(region)}
+    row.update(result.weights)
+    for o in OUTPUT_NAMES:
+        for case in CASES:
+            ms = [p[o][case] for p in result.metrics if case in p[o]] if isinstance(
+                result.metrics, list) else []
+            valid = [m for m in ms if m.valid]
+            row[f"t90_{o}_{case}_s"] = max((m.t90_s for m in valid), default=np.nan)
+            row[f"overshoot_{o}_{case}_pct"] = max((m.overshoot_pct for m in valid),
+                                                   default=np.nan)
+            row[f"sse_{o}_{case}_pct"] = max((abs(m.steady_state_error_pct) for m in valid),
+                                             default=np.nan)
+    row.update(spec_met=bool(result.spec_met), objective=float(result.objective),
+               tracking_error=float(result.tracking_error), violation=float(result.violation),
+               start_objective=float(result.start_objective),
+               start_spec_met=bool(result.start_spec_met),
+               n_evaluations=int(result.n_evaluations), method=result.method,
+               points=";".join(f"{p.speed_rpm:g}/{p.fuel_mm3:g}" for p in points))
+    return row

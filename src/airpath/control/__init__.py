@@ -1,0 +1,1 @@
+"""Controllers for the closed-loop harness: the region-scheduled MPC and the PI baseline."""

@@ -1,0 +1,68 @@
+"""The study's feedback controller in the harness: rate-based LPV MPC with the weights of the
+operating point's calibration region (looked up every step, switched in place)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from airpath.closed_loop import StepInfo
+from airpath.errors import InputError
+from airpath.lpv import LPVModel
+from airpath.mpc import MPCConfig, MPCWeights, RateBasedMPC
+from airpath.tuning.regions import RegionTable
+
+WEIGHT_COLUMNS = ("q_p_im", "q_x_egr", "r_egr", "r_vgt")
+
+
+class RegionScheduledMPC:
+    """Controller protocol of airpath.closed_loop around RateBasedMPC.
+
+    weights: {region: MPCWeights}; regions: the grid's RegionTable (None: one weight set, the
+    only entry of ``weights``).
+    """
+
+    def __init__(self, name: str, lpv: LPVModel, cfg: MPCConfig,
+                 weights: dict[int, MPCWeights], regions: RegionTable | None = None):
+        if not weights:
+            raise InputError(name, "weights", "at least one weight set")
+        if regions is None and len(weights) != 1:
+            raise InputError(name, "regions", "a region table when weights differ by region")
+        self.name = name
+        self.weights = dict(weights)
+        self.regions = regions
+        first = next(iter(self.weights.values()))
+        self.mpc = RateBasedMPC(lpv, cfg, first)
+        self._region = None
+
+    def _weights_at(self, speed_rpm: float, fuel_mm3: float) -> MPCWeights | None:
+        if self.regions is None:
+            return None
+        region = int(self.regions.lookup(speed_rpm, fuel_mm3))
+        if region == self._region:
+            return None
+        if region not in self.weights:
+            raise InputError(self.name, "weights", f"a weight set for region {region}")
+        self._region = region
+        return self.weights[region]
+
+    def reset(self, x0, u0, u_ff0) -> None:
+        self._region = None
+        self.mpc.reset(x0, u0, u_ff0)
+
+    def step(self, x_k, r_k, u_ff_k, speed_rpm, fuel_mm3):
+        u, d = self.mpc.step(x_k, r_k, u_ff_k, speed_rpm, fuel_mm3,
+                             weights=self._weights_at(speed_rpm, fuel_mm3))
+        return u, StepInfo(solve_time_ms=d.solve_time_ms, iterations=int(d.iterations),
+                           status=str(d.status), slack=float(np.max(np.abs(d.slack))),
+                           fallback=bool(d.fallback))
+
+
+def weights_by_region(table: pd.DataFrame, model: str, source: str = "weights table"
+                      ) -> dict[int, MPCWeights]:
+    """{region: MPCWeights} of one model from the tuning table (model, region, q_p_im, ...)."""
+    sub = table[table["model"] == model]
+    if sub.empty:
+        raise InputError(source, "model", f"rows for model {model}", "none")
+    return {int(r.region): MPCWeights(**{c: float(getattr(r, c)) for c in WEIGHT_COLUMNS})
+            for r in sub.itertuples()}
