@@ -39,7 +39,8 @@ class StepExperiment:
 
     def __post_init__(self):
         if not self.fuel_step_mm3 > 0:
-            raise InputError("config: tuning", "fuel_step_mm3", "a positive step", self.fuel_step_mm3)
+            raise InputError("config: tuning", "fuel_step_mm3", "a positive step",
+                             self.fuel_step_mm3)
         if not (self.t_before_s > 0 and self.t_after_s > 0):
             raise InputError("config: tuning", "t_before_s/t_after_s", "positive durations")
 

@@ -13,12 +13,15 @@ import numpy as np
 
 from airpath.errors import InputError
 
-# Real-time defaults, chosen with benchmarks/mpc_step.py on this machine. Tolerances apply to
-# the internally scaled problem (states and inputs scaled to their bound ranges): with 1e-3 the
-# first move is within 0.003 % (median; 0.3 % at p99) of an input range of the exact QP solution
-# and the closed-loop RMS tracking error is within 0.1 % of a run at 1e-7; 1e-4 needs too many
-# iterations for the cap. alpha 1.0 would halve the median iterations but makes the first move
-# 4x less accurate (a visible limit cycle of the inputs at small move weights). The residual-only
+# Real-time defaults, chosen with benchmarks/mpc_step.py and closed loops on the identified
+# engine models. Tolerances apply to the internally scaled problem (states and inputs scaled to
+# their bound ranges). Polishing is essential on the engine's models: their input gains are
+# small (1e-5..1e-3 bar per % per step) and A is close to 1, so ADMM stopped at 1e-3 leaves the
+# first move several % off (mean |du - du_exact| 17 % over a 120 s WHTC closed loop, tracking
+# errors nearly doubled); one polish step on the guessed active set makes it exact (mean 0.5 %,
+# tracking equal to a 1e-7 run) for 0.07 ms more. Tighter ADMM tolerances without polishing
+# (1e-5) cost more and stay worse (mean 6 %). alpha 1.6 rather than 1.0: 1.0 converges in
+# fewer iterations but polishes from a worse active-set guess (mean 1.4 %). The residual-only
 # termination test (no duality-gap test) shortens the long tails; a check every 5 iterations
 # costs less than it saves. OSQP's own Ruiz scaling is off: the problem is scaled already, and
 # OSQP would redo the equilibration on every matrix update. The caps bound the worst case (200
@@ -29,7 +32,7 @@ DEFAULT_OSQP: dict[str, Any] = {
     "max_iter": 200,
     "check_termination": 5,
     "check_dualgap": False,
-    "polishing": False,
+    "polishing": True,
     "warm_starting": True,
     "adaptive_rho": True,
     "adaptive_rho_interval": 25,
