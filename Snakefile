@@ -13,6 +13,8 @@ validate(config, "workflow/schemas/config.schema.yaml")
 include: "workflow/rules/common.smk"
 include: "workflow/rules/plant.smk"
 include: "workflow/rules/ident.smk"
+include: "workflow/rules/tune.smk"
+include: "workflow/rules/closed_loop.smk"
 
 
 rule all:
@@ -26,3 +28,10 @@ rule all:
         expand(res("tables/model_validation_{cycle}.csv"), cycle=CYCLES),
         expand(res("figures/model_validation_{cycle}.png"), cycle=CYCLES),
         res("figures/ident_validation_point.png"),
+        res("tuning/weights.parquet"),
+        res("figures/tuning_regions.png"),
+        res("figures/tuning_example.png"),
+        expand(res("tables/closed_loop_{cycle}.csv"), cycle=CYCLES),
+        expand(res("figures/closed_loop_{cycle}.png"), cycle=CYCLES),
+        res("tables/tip_in_out.csv"),
+        res("figures/tip_in_out.png"),

@@ -37,3 +37,41 @@ validation:
 
 figures:
   ident_point: {speed_rpm: 1600, fuel_mm3: 50}
+
+tuning:
+  desired:
+    p_im: {tau_s: 0.8, overshoot_pct: 2.0}
+    x_egr: {tau_s: 0.5, overshoot_pct: 2.0}
+  spec:
+    t90_max_s: {p_im: 2.0, x_egr: 2.0}
+    overshoot_max_pct: {p_im: 5.0, x_egr: 5.0}
+  regions:
+    speed_threshold_rpm: 1700
+    fuel_threshold_mm3: 50
+    x_egr_threshold: 0.15
+  points_per_region: 1
+  fuel_step_mm3: 10
+  min_step: {p_im: 0.02, x_egr: 0.01}
+  t_before_s: 0.5
+  t_after_s: 3.0
+  search:
+    method: cobyqa
+    max_evaluations: 6
+    seed: 0
+    start_log10: {q_p_im: 1.0, q_x_egr: 2.0, r_egr: -1.0, r_vgt: -1.0}
+    bounds_log10:
+      q_p_im: [-2.0, 4.0]
+      q_x_egr: [-1.0, 5.0]
+      r_egr: [-4.0, 2.0]
+      r_vgt: [-4.0, 2.0]
+  example_point: {speed_rpm: 1000, fuel_mm3: 40, model: A}
+
+closed_loop:
+  window_s: [0, 60]
+  controllers: [mpc_A, mpc_B, mpc_C, ff_only]
+  tip_in_out:
+    speed_rpm: 2000
+    fuel_low_mm3: 30
+    fuel_high_mm3: 60
+    t_before_s: 1.0
+    t_after_s: 4.0

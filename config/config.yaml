@@ -93,3 +93,52 @@ validation:                    # open loop over each cycle (the study's Table I)
 
 figures:
   ident_point: {speed_rpm: 2000, fuel_mm3: 60}   # per-point validation figure (Models A, C)
+
+mpc:                           # the study's rate-based MPC (Section III)
+  horizon: 50                  # N, steps of dt_s
+  dt_s: 0.02
+  x_min: [0.9, 0.0]            # soft state bounds: p_im [bar], x_egr [-]
+  x_max: [3.5, 0.5]
+  u_min: [0.0, 0.0]            # hard input bounds: EGR [% open], VGT [% closed]
+  u_max: [100.0, 100.0]
+  slack_weight: 1.0e+4         # mu on eps' eps
+  model_refresh_tol: 0.0       # refresh A, B, P only when rho moved this fraction of a cell
+  osqp: {}                     # overrides of the real-time OSQP defaults (airpath.mpc.config)
+
+tuning:                        # the study's Section IV, automated
+  desired:                     # G(z): time constant and overshoot of the desired response,
+    p_im: {tau_s: 0.8, overshoot_pct: 2.0}    # the tracking objective (t90 1.8 s)
+    x_egr: {tau_s: 0.5, overshoot_pct: 2.0}   # (t90 1.1 s)
+  spec:                        # what "meets the specification" means (the study: < 2 s, < 5 %)
+    t90_max_s: {p_im: 2.0, x_egr: 2.0}
+    overshoot_max_pct: {p_im: 5.0, x_egr: 5.0}
+  regions:
+    speed_threshold_rpm: 1700
+    fuel_threshold_mm3: 50
+    x_egr_threshold: 0.15
+  points_per_region: 2         # representative points (centroid, then farthest)
+  fuel_step_mm3: 10            # fuel steps up and down from the nominal fuel
+  min_step: {p_im: 0.02, x_egr: 0.01}   # smaller target changes are not scored
+  t_before_s: 0.5
+  t_after_s: 5.0
+  search:
+    method: cobyqa
+    max_evaluations: 40
+    seed: 0
+    start_log10: {q_p_im: 1.0, q_x_egr: 2.0, r_egr: -1.0, r_vgt: -1.0}
+    bounds_log10:
+      q_p_im: [-2.0, 4.0]
+      q_x_egr: [-1.0, 5.0]
+      r_egr: [-4.0, 2.0]
+      r_vgt: [-4.0, 2.0]
+  example_point: {speed_rpm: 1000, fuel_mm3: 40, model: A}   # the study's Fig. 8
+
+closed_loop:                   # the study's Section V
+  window_s: [0, 600]           # the first 600 s of each cycle
+  controllers: [mpc_A, mpc_B, mpc_C, ff_only]
+  tip_in_out:                  # the study's Fig. 9: fuel tip-in and tip-out at 2000 rpm
+    speed_rpm: 2000
+    fuel_low_mm3: 30
+    fuel_high_mm3: 60
+    t_before_s: 1.0
+    t_after_s: 6.0

@@ -70,15 +70,20 @@ def step_cases(params: EngineParams, maps: OperatingMaps, points: list[Operating
     return out
 
 
-def step_response_metrics(df: pd.DataFrame, desired: dict[str, DesiredResponse]
-                          ) -> dict[str, StepMetrics]:
-    """Response time, overshoot, steady-state and tracking errors of both outputs."""
-    return {o: step_metrics_from_table(df, o, desired[o], t_step_s=0.0) for o in OUTPUT_NAMES}
+def step_response_metrics(df: pd.DataFrame, desired: dict[str, DesiredResponse],
+                          min_step: dict[str, float] | None = None) -> dict[str, StepMetrics]:
+    """Response time, overshoot, steady-state and tracking errors of both outputs. A target
+    change smaller than ``min_step[output]`` is a zero step (its metrics are NaN and the search
+    skips it): the overshoot of a 0.005 bar step is noise, not a calibration target."""
+    min_step = min_step or {}
+    return {o: step_metrics_from_table(df, o, desired[o], t_step_s=0.0,
+                                       min_step=min_step.get(o)) for o in OUTPUT_NAMES}
 
 
 def make_evaluate(params: EngineParams, cases: list[StepCase],
                   make_controller: Callable[[dict[str, float]], Controller],
-                  desired: dict[str, DesiredResponse], dt_s: float, substeps: int):
+                  desired: dict[str, DesiredResponse], dt_s: float, substeps: int,
+                  min_step: dict[str, float] | None = None):
     """evaluate(weights) for airpath.tuning.tune_weights: one closed-loop run per case; returns
     [{output: {case: StepMetrics}} per point], the layout the search expects."""
 
@@ -87,7 +92,7 @@ def make_evaluate(params: EngineParams, cases: list[StepCase],
         for c in cases:
             df = run_closed_loop(params, c.traj, make_controller(weights), dt_s, substeps,
                                  x0=c.x0)
-            m = step_response_metrics(df, desired)
+            m = step_response_metrics(df, desired, min_step)
             slot = per_point.setdefault((c.point.i_speed, c.point.j_fuel),
                                         {o: {} for o in OUTPUT_NAMES})
             for o in OUTPUT_NAMES:

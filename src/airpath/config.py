@@ -71,6 +71,37 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
     pt = config["figures"]["ident_point"]
     if pt["speed_rpm"] not in grid["speed_rpm"] or pt["fuel_mm3"] not in grid["fuel_mm3"]:
         raise InputError(source, "figures.ident_point", "a node of the grid", pt)
+    mpc = config["mpc"]
+    if abs(mpc["dt_s"] - config["numerics"]["dt_control_s"]) > 1e-12:
+        raise InputError(source, "mpc.dt_s", "the controller period numerics.dt_control_s "
+                         f"({config['numerics']['dt_control_s']:g} s)", mpc["dt_s"])
+    for lo, hi in (("x_min", "x_max"), ("u_min", "u_max")):
+        for i in range(2):
+            if mpc[lo][i] >= mpc[hi][i]:
+                raise InputError(source, f"mpc.{lo}[{i}]", f"a value below mpc.{hi}[{i}] "
+                                 f"({mpc[hi][i]:g})", mpc[lo][i])
+    search = config["tuning"]["search"]
+    for name, (lo, hi) in search["bounds_log10"].items():
+        if lo >= hi:
+            raise InputError(source, f"tuning.search.bounds_log10.{name}", "[lo, hi] with lo < hi",
+                             [lo, hi])
+        if not lo <= search["start_log10"][name] <= hi:
+            raise InputError(source, f"tuning.search.start_log10.{name}",
+                             f"a value inside bounds_log10 [{lo:g}, {hi:g}]",
+                             search["start_log10"][name])
+    ex = config["tuning"]["example_point"]
+    if not (s_lo <= ex["speed_rpm"] <= s_hi and f_lo <= ex["fuel_mm3"] <= f_hi):
+        raise InputError(source, "tuning.example_point", "an operating point inside the grid",
+                         ex)
+    cl = config["closed_loop"]
+    if cl["window_s"][0] >= cl["window_s"][1]:
+        raise InputError(source, "closed_loop.window_s", "[start, end] with start < end",
+                         cl["window_s"])
+    tip = cl["tip_in_out"]
+    if not f_lo <= tip["fuel_low_mm3"] < tip["fuel_high_mm3"] <= f_hi:
+        raise InputError(source, "closed_loop.tip_in_out.fuel_low_mm3/fuel_high_mm3",
+                         f"fuel_low < fuel_high inside the grid's [{f_lo:g}, {f_hi:g}] mm^3",
+                         (tip["fuel_low_mm3"], tip["fuel_high_mm3"]))
     for name, cyc in config["cycles"].items():
         if not (base / cyc["file"]).is_file():
             raise InputError(source, f"cycles.{name}.file", "an existing cycle table",

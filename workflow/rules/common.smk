@@ -1,5 +1,11 @@
 # Shared definitions: config checks beyond the schema, and the results folder.
+import os
+
 from airpath.config import check_config
+
+# One BLAS thread per job: the jobs themselves use the cores (small matrices gain nothing).
+for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 check_config(config, source=", ".join(map(str, workflow.overwrite_configfiles)) or "config")
 
@@ -11,3 +17,17 @@ MODELS = ["A", "B", "C"]
 def res(path):
     """A path under the results folder (config results_dir); wildcards pass through."""
     return f"{RESULTS}/{path}"
+
+CONTROLLERS = config["closed_loop"]["controllers"]
+
+
+def controller_inputs(wc):
+    """The artefacts a controller is built from (none for feed-forward only)."""
+    if wc.controller.startswith("mpc_"):
+        return {"lpv": res(f"lpv/model_{wc.controller[-1]}.parquet"),
+                "weights": res("tuning/weights.parquet"),
+                "regions": res("tuning/regions.parquet")}
+    if wc.controller == "pi":
+        return {"pi_gains": res("tuning/pi_gains.parquet"),
+                "regions": res("tuning/regions.parquet")}
+    return {}

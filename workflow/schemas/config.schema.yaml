@@ -15,6 +15,27 @@ definitions:
     type: array
     items: {type: number, exclusiveMinimum: 0}
     minItems: 2
+  response:
+    type: object
+    additionalProperties: false
+    required: [tau_s, overshoot_pct]
+    properties:
+      tau_s: {type: number, exclusiveMinimum: 0, maximum: 30}
+      overshoot_pct: {type: number, minimum: 0, exclusiveMaximum: 100}
+  bounds:
+    type: array
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
+  weights_log10:
+    type: object
+    additionalProperties: false
+    required: [q_p_im, q_x_egr, r_egr, r_vgt]
+    properties:
+      q_p_im: {type: number}
+      q_x_egr: {type: number}
+      r_egr: {type: number}
+      r_vgt: {type: number}
 properties:
   results_dir: {type: string, pattern: "^[A-Za-z0-9_./-]+$"}
   engine:
@@ -159,5 +180,124 @@ properties:
         properties:
           speed_rpm: {$ref: "#/definitions/positive"}
           fuel_mm3: {$ref: "#/definitions/positive"}
+  mpc:
+    type: object
+    additionalProperties: false
+    required: [horizon, dt_s, x_min, x_max, u_min, u_max, slack_weight]
+    properties:
+      horizon: {type: integer, minimum: 2, maximum: 500}
+      dt_s: {type: number, exclusiveMinimum: 0, maximum: 0.1}
+      x_min: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+      x_max: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+      u_min: {type: array, items: {type: number, minimum: 0, maximum: 100}, minItems: 2, maxItems: 2}
+      u_max: {type: array, items: {type: number, minimum: 0, maximum: 100}, minItems: 2, maxItems: 2}
+      slack_weight: {$ref: "#/definitions/positive"}
+      slack_linear_weight: {$ref: "#/definitions/nonnegative"}
+      model_refresh_tol: {$ref: "#/definitions/nonnegative"}
+      warm_start: {enum: [shift, previous, none]}
+      accept_inaccurate: {type: boolean}
+      osqp: {type: object}
+  tuning:
+    type: object
+    additionalProperties: false
+    required: [desired, spec, regions, points_per_region, fuel_step_mm3, min_step, t_before_s,
+               t_after_s, search, example_point]
+    properties:
+      desired:
+        type: object
+        additionalProperties: false
+        required: [p_im, x_egr]
+        properties:
+          p_im: {$ref: "#/definitions/response"}
+          x_egr: {$ref: "#/definitions/response"}
+      spec:
+        type: object
+        additionalProperties: false
+        required: [t90_max_s, overshoot_max_pct]
+        properties:
+          t90_max_s:
+            type: object
+            additionalProperties: false
+            required: [p_im, x_egr]
+            properties:
+              p_im: {$ref: "#/definitions/positive"}
+              x_egr: {$ref: "#/definitions/positive"}
+          overshoot_max_pct:
+            type: object
+            additionalProperties: false
+            required: [p_im, x_egr]
+            properties:
+              p_im: {$ref: "#/definitions/nonnegative"}
+              x_egr: {$ref: "#/definitions/nonnegative"}
+      regions:
+        type: object
+        additionalProperties: false
+        required: [speed_threshold_rpm, fuel_threshold_mm3, x_egr_threshold]
+        properties:
+          speed_threshold_rpm: {$ref: "#/definitions/positive"}
+          fuel_threshold_mm3: {$ref: "#/definitions/positive"}
+          x_egr_threshold: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      points_per_region: {type: integer, minimum: 1, maximum: 20}
+      fuel_step_mm3: {$ref: "#/definitions/positive"}
+      min_step:
+        type: object
+        additionalProperties: false
+        required: [p_im, x_egr]
+        properties:
+          p_im: {$ref: "#/definitions/nonnegative"}
+          x_egr: {$ref: "#/definitions/nonnegative"}
+      t_before_s: {$ref: "#/definitions/positive"}
+      t_after_s: {type: number, minimum: 1, maximum: 60}
+      search:
+        type: object
+        additionalProperties: false
+        required: [method, max_evaluations, seed, start_log10, bounds_log10]
+        properties:
+          method: {enum: [cobyqa, nelder-mead, powell, differential_evolution]}
+          max_evaluations: {type: integer, minimum: 1, maximum: 10000}
+          seed: {$ref: "#/definitions/seed"}
+          start_log10: {$ref: "#/definitions/weights_log10"}
+          bounds_log10:
+            type: object
+            additionalProperties: false
+            required: [q_p_im, q_x_egr, r_egr, r_vgt]
+            properties:
+              q_p_im: {$ref: "#/definitions/bounds"}
+              q_x_egr: {$ref: "#/definitions/bounds"}
+              r_egr: {$ref: "#/definitions/bounds"}
+              r_vgt: {$ref: "#/definitions/bounds"}
+      example_point:
+        type: object
+        additionalProperties: false
+        required: [speed_rpm, fuel_mm3, model]
+        properties:
+          speed_rpm: {$ref: "#/definitions/positive"}
+          fuel_mm3: {$ref: "#/definitions/positive"}
+          model: {enum: [A, B, C]}
+  closed_loop:
+    type: object
+    additionalProperties: false
+    required: [window_s, controllers, tip_in_out]
+    properties:
+      window_s:
+        type: array
+        items: {$ref: "#/definitions/nonnegative"}
+        minItems: 2
+        maxItems: 2
+      controllers:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [mpc_A, mpc_B, mpc_C, ff_only, pi]}
+      tip_in_out:
+        type: object
+        additionalProperties: false
+        required: [speed_rpm, fuel_low_mm3, fuel_high_mm3, t_before_s, t_after_s]
+        properties:
+          speed_rpm: {$ref: "#/definitions/positive"}
+          fuel_low_mm3: {$ref: "#/definitions/positive"}
+          fuel_high_mm3: {$ref: "#/definitions/positive"}
+          t_before_s: {$ref: "#/definitions/positive"}
+          t_after_s: {$ref: "#/definitions/positive"}
 required: [results_dir, engine, numerics, grid, setpoints, step_comparison, cycles, cycle_options, excitation,
-           ident, validation, figures]
+           ident, validation, figures, mpc, tuning, closed_loop]

@@ -1,0 +1,44 @@
+"""Build the named controllers of the study from their artefacts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from airpath.closed_loop import Controller, FeedForwardOnly
+from airpath.control.mpc_controller import RegionScheduledMPC, weights_by_region
+from airpath.errors import InputError
+from airpath.lpv import LPVModel
+from airpath.mpc import MPCConfig
+from airpath.tuning.regions import RegionTable
+
+CONTROLLERS = ("mpc_A", "mpc_B", "mpc_C", "ff_only", "pi")
+
+
+def region_table(regions: pd.DataFrame) -> RegionTable:
+    """RegionTable from the regions artefact (speed_rpm, fuel_mm3, region)."""
+    r = regions.sort_values(["speed_rpm", "fuel_mm3"])
+    s = np.unique(r.speed_rpm.to_numpy(float))
+    f = np.unique(r.fuel_mm3.to_numpy(float))
+    return RegionTable(s, f, r.region.to_numpy().reshape(s.size, f.size))
+
+
+def build_controller(name: str, *, lpv: LPVModel | None = None, weights: pd.DataFrame | None = None,
+                     regions: RegionTable | None = None, mpc_cfg: MPCConfig | None = None,
+                     pi_gains: pd.DataFrame | None = None) -> Controller:
+    """'ff_only', 'mpc_A' / 'mpc_B' / 'mpc_C' (needs lpv, weights, regions, mpc_cfg) or 'pi'
+    (needs pi_gains, regions)."""
+    if name == "ff_only":
+        return FeedForwardOnly()
+    if name.startswith("mpc_"):
+        if lpv is None or weights is None or regions is None or mpc_cfg is None:
+            raise InputError(name, "inputs", "an LPV model, tuned weights, regions, MPC config")
+        return RegionScheduledMPC(name, lpv, mpc_cfg, weights_by_region(weights, name[-1]),
+                                  regions)
+    if name == "pi":
+        from airpath.control.pi import GainScheduledPI
+
+        if pi_gains is None or regions is None:
+            raise InputError(name, "inputs", "tuned PI gains and regions")
+        return GainScheduledPI.from_table(pi_gains, regions)
+    raise InputError("closed loop", "controller", f"one of {CONTROLLERS}", name)

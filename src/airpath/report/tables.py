@@ -1,0 +1,71 @@
+"""The study's closed-loop tables (II, III) with computational evidence, and tip-in/out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from airpath.closed_loop import tracking_errors
+
+ERROR_COLUMNS = ("mean_abs_err_p_im_bar", "mean_abs_err_x_egr", "std_abs_err_p_im_bar",
+                 "std_abs_err_x_egr")
+
+
+def _change_pct(value: float, ref: float) -> float:
+    return float(100.0 * (value - ref) / ref) if ref != 0 else float("nan")
+
+
+def constraint_violations(df: pd.DataFrame, x_min, x_max, u_min, u_max) -> dict[str, float]:
+    """Largest excursion of the true states beyond the soft bounds [bar, -] and of the applied
+    inputs beyond the hard bounds [%] (0 when inside)."""
+    p, x = df.p_im_bar.to_numpy(), df.x_egr.to_numpy()
+    u = df[["u_egr_pct", "u_vgt_pct"]].to_numpy()
+    return {
+        "max_violation_p_im_bar": float(max(0.0, np.max(x_min[0] - p), np.max(p - x_max[0]))),
+        "max_violation_x_egr": float(max(0.0, np.max(x_min[1] - x), np.max(x - x_max[1]))),
+        "max_violation_u_pct": float(max(0.0, np.max(np.asarray(u_min) - u),
+                                         np.max(u - np.asarray(u_max)))),
+    }
+
+
+def closed_loop_table(cycle: str, runs: dict[str, pd.DataFrame], bounds: dict,
+                      reference: str = "mpc_A", ddof: int = 1) -> pd.DataFrame:
+    """One row per controller: tracking error statistics (|x - r| of the true plant states),
+    their change against ``reference`` in %, controller step times (median, p99, max [ms]),
+    QP iterations, QP failures (fallback steps) and constraint violations."""
+    rows = []
+    for name, df in runs.items():
+        row = {"cycle": cycle, "controller": name, "n_samples": len(df)}
+        row.update(tracking_errors(df, ddof=ddof))
+        t = df.solve_time_ms.to_numpy()
+        row.update(solve_time_median_ms=float(np.median(t)),
+                   solve_time_p99_ms=float(np.percentile(t, 99)), solve_time_max_ms=float(t.max()),
+                   iterations_median=float(np.median(df.iterations)),
+                   iterations_max=int(df.iterations.max()), qp_failures=int(df.fallback.sum()),
+                   max_slack=float(df.slack.max()))
+        row.update(constraint_violations(df, bounds["x_min"], bounds["x_max"], bounds["u_min"],
+                                         bounds["u_max"]))
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    if reference in runs:
+        ref = table.set_index("controller").loc[reference]
+        for col in ERROR_COLUMNS:
+            short = col.removesuffix("_bar")
+            table[f"change_{short}_pct"] = [_change_pct(v, ref[col]) for v in table[col]]
+    first = ["cycle", "controller", *ERROR_COLUMNS]
+    return table[first + [c for c in table.columns if c not in first]]
+
+
+def tip_in_out_table(metrics: dict[tuple[str, str], dict]) -> pd.DataFrame:
+    """Rows (controller, direction): response times [s], overshoots [%] and steady-state errors
+    [% of the step] of p_im and x_egr; metrics[(controller, direction)] = {output: StepMetrics}."""
+    rows = []
+    for (ctl, direction), m in metrics.items():
+        row = {"controller": ctl, "direction": direction}
+        for o in ("p_im", "x_egr"):
+            row[f"response_time_{o}_s"] = m[o].t90_s
+            row[f"overshoot_{o}_pct"] = m[o].overshoot_pct
+            row[f"steady_state_error_{o}_pct"] = m[o].steady_state_error_pct
+            row[f"step_{o}"] = m[o].step_size
+        rows.append(row)
+    return pd.DataFrame(rows)

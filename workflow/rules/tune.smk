@@ -1,0 +1,94 @@
+# Calibration stage (the study's Section IV): regions, per-(model, region) automatic tuning.
+
+REGION_IDS = [1, 2, 3, 4, 5, 6]
+
+
+wildcard_constraints:
+    region="[1-6]",
+
+
+rule regions:
+    input:
+        res("plant/steady_state.parquet"),
+    output:
+        res("tuning/regions.parquet"),
+    params:
+        regions=config["tuning"]["regions"],
+    log:
+        res("logs/tuning/regions.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/tuning_regions.py"
+
+
+rule tune_pair:
+    input:
+        parameters=config["engine"]["parameters_file"],
+        steady_state=res("plant/steady_state.parquet"),
+        regions=res("tuning/regions.parquet"),
+        lpv=res("lpv/model_{model}.parquet"),
+    output:
+        res("tuning/pairs/{model}_{region}.parquet"),
+    params:
+        engine=config["engine"],
+        numerics=config["numerics"],
+        mpc=config["mpc"],
+        tuning=config["tuning"],
+    resources:
+        mem_mb=1500,
+        runtime=30,
+    log:
+        res("logs/tuning/{model}_{region}.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/tune_pair.py"
+
+
+rule tuning_weights:
+    input:
+        expand(res("tuning/pairs/{model}_{region}.parquet"), model=MODELS, region=REGION_IDS),
+    output:
+        res("tuning/weights.parquet"),
+    log:
+        res("logs/tuning/weights.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/tuning_weights.py"
+
+
+rule figure_regions:
+    input:
+        res("tuning/regions.parquet"),
+    output:
+        res("figures/tuning_regions.png"),
+    log:
+        res("logs/figures/tuning_regions.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/figure_regions.py"
+
+
+rule figure_tuning_example:
+    input:
+        parameters=config["engine"]["parameters_file"],
+        steady_state=res("plant/steady_state.parquet"),
+        regions=res("tuning/regions.parquet"),
+        weights=res("tuning/weights.parquet"),
+        lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
+    output:
+        res("figures/tuning_example.png"),
+    params:
+        engine=config["engine"],
+        numerics=config["numerics"],
+        mpc=config["mpc"],
+        tuning=config["tuning"],
+    log:
+        res("logs/figures/tuning_example.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/figure_tuning_example.py"

@@ -1,0 +1,41 @@
+"""Rule closed_loop: one controller over the window of one cycle on the Case II plant."""
+
+import numba
+
+from airpath.closed_loop import run_closed_loop, tracking_errors
+from airpath.control.factory import build_controller, region_table
+from airpath.engine.params import params_from_config
+from airpath.engine.torque import cycle_window
+from airpath.io import read_parquet, write_parquet
+from airpath.lpv import LPVModel
+from airpath.logs import Progress, run_logged
+from airpath.mpc import MPCConfig
+
+
+def main(log, smk):
+    numba.set_num_threads(1)
+    name = smk.wildcards.controller
+    params = params_from_config(smk.params.engine)
+    traj = cycle_window(read_parquet(smk.input.trajectory), smk.params.window_s)
+    kw = {}
+    if "regions" in smk.input.keys():
+        kw["regions"] = region_table(read_parquet(smk.input.regions))
+    if "lpv" in smk.input.keys():
+        kw.update(lpv=LPVModel.from_table(read_parquet(smk.input.lpv), source=smk.input.lpv),
+                  weights=read_parquet(smk.input.weights),
+                  mpc_cfg=MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc"))
+    if "pi_gains" in smk.input.keys():
+        kw["pi_gains"] = read_parquet(smk.input.pi_gains)
+    controller = build_controller(name, **kw)
+    num = smk.params.numerics
+    log.info("%s over %s: %d steps (%.0f s)", name, smk.wildcards.cycle, len(traj),
+             len(traj) * num["dt_control_s"])
+    df = run_closed_loop(params, traj, controller, num["dt_control_s"], num["substeps"],
+                         progress=Progress(log, f"{name} {smk.wildcards.cycle}"))
+    log.info("tracking %s; step time median %.3f ms, max %.3f ms; fallbacks %d",
+             {k: round(v, 5) for k, v in tracking_errors(df).items()},
+             df.solve_time_ms.median(), df.solve_time_ms.max(), int(df.fallback.sum()))
+    write_parquet(df, smk.output[0], metadata={"controller": name, "cycle": smk.wildcards.cycle})
+
+
+run_logged("closed_loop", snakemake.log[0], main, snakemake)

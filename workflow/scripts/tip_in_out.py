@@ -1,0 +1,53 @@
+"""Rule tip_in_out: fuel tip-in and tip-out at constant speed for the three MPCs."""
+
+import pandas as pd
+
+from airpath.calibration import step_response_metrics
+from airpath.closed_loop import run_closed_loop, step_trajectory
+from airpath.control.factory import build_controller, region_table
+from airpath.engine.params import params_from_config
+from airpath.engine.steady_state import equilibrium
+from airpath.engine.torque import OperatingMaps
+from airpath.io import read_parquet, write_csv, write_parquet
+from airpath.lpv import LPVModel
+from airpath.logs import run_logged
+from airpath.mpc import MPCConfig
+from airpath.report.tables import tip_in_out_table
+from airpath.tuning import DesiredResponse
+
+
+def main(log, smk):
+    params = params_from_config(smk.params.engine)
+    maps = OperatingMaps(read_parquet(smk.input.steady_state))
+    regions = region_table(read_parquet(smk.input.regions))
+    weights = read_parquet(smk.input.weights)
+    cfg = MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc")
+    num, tip = smk.params.numerics, smk.params.tip
+    dt = num["dt_control_s"]
+    desired = {o: DesiredResponse(v["tau_s"], v["overshoot_pct"], dt)
+               for o, v in smk.params.desired.items()}
+    runs, metrics = [], {}
+    for path in smk.input.lpv:
+        model = path.split("model_")[-1][0]
+        lpv = LPVModel.from_table(read_parquet(path), source=path)
+        for direction, (f0, f1) in (("tip_in", (tip["fuel_low_mm3"], tip["fuel_high_mm3"])),
+                                    ("tip_out", (tip["fuel_high_mm3"], tip["fuel_low_mm3"]))):
+            traj = step_trajectory(maps, tip["speed_rpm"], f0, f1, tip["t_before_s"],
+                                   tip["t_after_s"], dt)
+            look = maps.lookup(tip["speed_rpm"], f0)
+            x0 = equilibrium(params, tip["speed_rpm"], f0, float(look["u_egr_pct"]),
+                             float(look["u_vgt_pct"])).x
+            ctl = build_controller(f"mpc_{model}", lpv=lpv, weights=weights, regions=regions,
+                                   mpc_cfg=cfg)
+            df = run_closed_loop(params, traj, ctl, dt, num["substeps"], x0=x0)
+            metrics[(f"mpc_{model}", direction)] = step_response_metrics(df, desired)
+            df.insert(0, "direction", direction)
+            df.insert(0, "controller", f"mpc_{model}")
+            runs.append(df)
+    table = tip_in_out_table(metrics)
+    log.info("\n%s", table.to_string())
+    write_parquet(pd.concat(runs, ignore_index=True), smk.output.series)
+    write_csv(table, smk.output.table)
+
+
+run_logged("tip_in_out", snakemake.log[0], main, snakemake)
