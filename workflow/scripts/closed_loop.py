@@ -7,8 +7,8 @@ from airpath.control.factory import build_controller, region_table
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
-from airpath.lpv import LPVModel
 from airpath.logs import Progress, run_logged
+from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 
 

@@ -6,8 +6,8 @@ from airpath.control.mpc_controller import RegionScheduledMPC, weights_by_region
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet
-from airpath.lpv import LPVModel
 from airpath.logs import run_logged
+from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig, MPCWeights
 from airpath.report.tuning_figures import tuning_example_figure
 from airpath.tuning import DesiredResponse, OperatingPoint

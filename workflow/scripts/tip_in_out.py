@@ -9,8 +9,8 @@ from airpath.engine.params import params_from_config
 from airpath.engine.steady_state import equilibrium
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_csv, write_parquet
-from airpath.lpv import LPVModel
 from airpath.logs import run_logged
+from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.report.tables import tip_in_out_table
 from airpath.tuning import DesiredResponse

@@ -8,8 +8,8 @@ from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_parquet
-from airpath.lpv import LPVModel
 from airpath.logs import run_logged
+from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig, MPCWeights
 from airpath.tuning import DesiredResponse, TuningSpec, representative_points, tune_weights
 from airpath.tuning.regions import RegionTable
