@@ -15,6 +15,7 @@ include: "workflow/rules/plant.smk"
 include: "workflow/rules/ident.smk"
 include: "workflow/rules/tune.smk"
 include: "workflow/rules/closed_loop.smk"
+include: "workflow/rules/robustness.smk"
 
 
 rule all:
@@ -35,3 +36,6 @@ rule all:
         expand(res("figures/closed_loop_{cycle}.png"), cycle=CYCLES),
         res("tables/tip_in_out.csv"),
         res("figures/tip_in_out.png"),
+        expand(res("figures/solve_times_{cycle}.png"), cycle=CYCLES),
+        expand(res("tables/robustness_{cycle}.csv"), cycle=config["robustness"]["cycles"]),
+        expand(res("figures/robustness_{cycle}.png"), cycle=config["robustness"]["cycles"]),

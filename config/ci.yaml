@@ -64,14 +64,36 @@ tuning:
       q_x_egr: [-1.0, 5.0]
       r_egr: [-4.0, 2.0]
       r_vgt: [-4.0, 2.0]
+  pi:                          # the production-style baseline, tuned the same way
+    start_log10: {kp_vgt: 1.5, ki_vgt: 2.0, kp_egr: 2.0, ki_egr: 2.5}
+    bounds_log10:
+      kp_vgt: [-1.0, 4.0]        # % VGT per bar
+      ki_vgt: [-1.0, 4.0]        # % VGT per bar s
+      kp_egr: [-1.0, 4.5]        # % EGR per unit EGR rate
+      ki_egr: [-1.0, 5.0]        # % EGR per unit EGR rate and s
   example_point: {speed_rpm: 1000, fuel_mm3: 40, model: A}
 
 closed_loop:
   window_s: [0, 60]
-  controllers: [mpc_A, mpc_B, mpc_C, ff_only]
+  controllers: [mpc_A, mpc_B, mpc_C, ff_only, pi]
   tip_in_out:
     speed_rpm: 2000
     fuel_low_mm3: 30
     fuel_high_mm3: 60
     t_before_s: 1.0
     t_after_s: 4.0
+
+robustness:
+  n_samples: 2
+  seed: 11
+  cycles: [whtc]
+  turbine_efficiency: 0.1
+  turbine_flow: 0.1
+  compressor_efficiency: 0.1
+  compressor_flow: 0.1
+  volumetric_efficiency: 0.1
+  wall_heat_transfer: 0.1
+  map_offset_max_bar: 0.02
+  map_noise_std_bar: 0.005
+  x_egr_delay_max_samples: 5
+  x_egr_bias_max_fraction: 0.1

@@ -131,14 +131,36 @@ tuning:                        # the study's Section IV, automated
       q_x_egr: [-1.0, 5.0]
       r_egr: [-4.0, 2.0]
       r_vgt: [-4.0, 2.0]
+  pi:                          # the production-style baseline, tuned the same way
+    start_log10: {kp_vgt: 1.5, ki_vgt: 2.0, kp_egr: 2.0, ki_egr: 2.5}
+    bounds_log10:
+      kp_vgt: [-1.0, 4.0]        # % VGT per bar
+      ki_vgt: [-1.0, 4.0]        # % VGT per bar s
+      kp_egr: [-1.0, 4.5]        # % EGR per unit EGR rate
+      ki_egr: [-1.0, 5.0]        # % EGR per unit EGR rate and s
   example_point: {speed_rpm: 1000, fuel_mm3: 40, model: A}   # the study's Fig. 8
 
 closed_loop:                   # the study's Section V
   window_s: [0, 600]           # the first 600 s of each cycle
-  controllers: [mpc_A, mpc_B, mpc_C, ff_only]
+  controllers: [mpc_A, mpc_B, mpc_C, ff_only, pi]
   tip_in_out:                  # the study's Fig. 9: fuel tip-in and tip-out at 2000 rpm
     speed_rpm: 2000
     fuel_low_mm3: 30
     fuel_high_mm3: 60
     t_before_s: 1.0
     t_after_s: 6.0
+
+robustness:                    # beyond the study: Monte Carlo over plant and sensor error
+  n_samples: 10
+  seed: 11
+  cycles: [whtc]
+  turbine_efficiency: 0.1      # +- fractions of the nominal values
+  turbine_flow: 0.1
+  compressor_efficiency: 0.1
+  compressor_flow: 0.1
+  volumetric_efficiency: 0.1
+  wall_heat_transfer: 0.1
+  map_offset_max_bar: 0.02     # MAP sensor offset in +-, and white noise std
+  map_noise_std_bar: 0.005
+  x_egr_delay_max_samples: 5   # estimate delayed by 0..5 samples (0..100 ms)
+  x_egr_bias_max_fraction: 0.1 # and scaled by 1 +- 0.1

@@ -34,3 +34,23 @@ def maps_table(params, config):
     g = config["grid"]
     return build_setpoint_maps(params, np.array(g["speed_rpm"], float),
                                np.array(g["fuel_mm3"], float), SetpointSpec(**config["setpoints"]))
+
+
+@pytest.fixture(scope="session")
+def small_study(params):
+    """A 3 x 3 grid study built in-process: maps, Case II excitation, LPV Model B (about 10 s).
+
+    Returns dict(maps=OperatingMaps, lpv=LPVModel, steady=DataFrame)."""
+    from airpath.engine.maps import SetpointSpec, build_setpoint_maps
+    from airpath.engine.torque import OperatingMaps
+    from airpath.ident.experiments import ExcitationSpec, identify_grid, run_excitation
+    from airpath.ident.point import IdentConfig
+    from airpath.lpv import LPVModel
+
+    steady = build_setpoint_maps(params, np.array([800.0, 1600.0, 2400.0]),
+                                 np.array([10.0, 50.0, 90.0]), SetpointSpec())
+    data = run_excitation(params, steady, ExcitationSpec(duration_s=20.0), transient=True,
+                          experiments=("egr_vgt",), dt_s=0.02, substeps=4)
+    rows = identify_grid(data, steady, "B", IdentConfig())
+    return {"maps": OperatingMaps(steady), "steady": steady,
+            "lpv": LPVModel.from_table(rows, name="B")}

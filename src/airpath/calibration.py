@@ -125,3 +125,29 @@ def result_row(model: str, region: int, result: TuningResult,
                n_evaluations=int(result.n_evaluations), method=result.method,
                points=";".join(f"{p.speed_rpm:g}/{p.fuel_mm3:g}" for p in points))
     return row
+
+
+def tune_region(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],
+                make_controller: Callable[[dict[str, float]], Controller], tuning_cfg: dict,
+                start_log10: dict[str, float], bounds_log10: dict[str, tuple[float, float]],
+                dt_s: float, substeps: int, log=None, label: str = "") -> TuningResult:
+    """The study's calibration at one region's representative points, automated: fuel steps up
+    and down, metrics against G(z), the specification of ``tuning_cfg['spec']``, and the search
+    of airpath.tuning.tune_weights over the parameters named in ``start_log10``."""
+    from airpath.tuning import TuningSpec, tune_weights
+
+    desired = {o: DesiredResponse(v["tau_s"], v["overshoot_pct"], dt_s)
+               for o, v in tuning_cfg["desired"].items()}
+    spec = TuningSpec(t90_max_s=dict(tuning_cfg["spec"]["t90_max_s"]),
+                      overshoot_max_pct=dict(tuning_cfg["spec"]["overshoot_max_pct"]))
+    exp = StepExperiment(tuning_cfg["fuel_step_mm3"], tuning_cfg["t_before_s"],
+                         tuning_cfg["t_after_s"])
+    cases = step_cases(params, maps, points, exp, dt_s)
+    evaluate = make_evaluate(params, cases, make_controller, desired, dt_s, substeps,
+                             min_step=tuning_cfg.get("min_step"))
+    search = tuning_cfg["search"]
+    names = tuple(start_log10)
+    return tune_weights(evaluate, spec, start_log10, {k: tuple(v) for k, v in bounds_log10.items()},
+                        max_evaluations=search["max_evaluations"], seed=search["seed"],
+                        method=search["method"], log=log, label=label, names=names,
+                        on_error="penalise")

@@ -80,15 +80,16 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
             if mpc[lo][i] >= mpc[hi][i]:
                 raise InputError(source, f"mpc.{lo}[{i}]", f"a value below mpc.{hi}[{i}] "
                                  f"({mpc[hi][i]:g})", mpc[lo][i])
-    search = config["tuning"]["search"]
-    for name, (lo, hi) in search["bounds_log10"].items():
-        if lo >= hi:
-            raise InputError(source, f"tuning.search.bounds_log10.{name}", "[lo, hi] with lo < hi",
-                             [lo, hi])
-        if not lo <= search["start_log10"][name] <= hi:
-            raise InputError(source, f"tuning.search.start_log10.{name}",
-                             f"a value inside bounds_log10 [{lo:g}, {hi:g}]",
-                             search["start_log10"][name])
+    for key in ("search", "pi"):
+        search = config["tuning"][key]
+        for name, (lo, hi) in search["bounds_log10"].items():
+            if lo >= hi:
+                raise InputError(source, f"tuning.{key}.bounds_log10.{name}",
+                                 "[lo, hi] with lo < hi", [lo, hi])
+            if not lo <= search["start_log10"][name] <= hi:
+                raise InputError(source, f"tuning.{key}.start_log10.{name}",
+                                 f"a value inside bounds_log10 [{lo:g}, {hi:g}]",
+                                 search["start_log10"][name])
     ex = config["tuning"]["example_point"]
     if not (s_lo <= ex["speed_rpm"] <= s_hi and f_lo <= ex["fuel_mm3"] <= f_hi):
         raise InputError(source, "tuning.example_point", "an operating point inside the grid",
@@ -102,6 +103,10 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
         raise InputError(source, "closed_loop.tip_in_out.fuel_low_mm3/fuel_high_mm3",
                          f"fuel_low < fuel_high inside the grid's [{f_lo:g}, {f_hi:g}] mm^3",
                          (tip["fuel_low_mm3"], tip["fuel_high_mm3"]))
+    for cyc_name in config["robustness"]["cycles"]:
+        if cyc_name not in config["cycles"]:
+            raise InputError(source, "robustness.cycles", f"names of configured cycles "
+                             f"({sorted(config['cycles'])})", cyc_name)
     for name, cyc in config["cycles"].items():
         if not (base / cyc["file"]).is_file():
             raise InputError(source, f"cycles.{name}.file", "an existing cycle table",

@@ -31,3 +31,16 @@ def controller_inputs(wc):
         return {"pi_gains": res("tuning/pi_gains.parquet"),
                 "regions": res("tuning/regions.parquet")}
     return {}
+
+
+def all_controller_inputs(wc):
+    """The artefacts of every configured controller (for jobs that run them all): lpv_A ...,
+    weights, regions, pi_gains."""
+    out = {"regions": res("tuning/regions.parquet")}
+    for name in CONTROLLERS:
+        if name.startswith("mpc_"):
+            out[f"lpv_{name[-1]}"] = res(f"lpv/model_{name[-1]}.parquet")
+            out["weights"] = res("tuning/weights.parquet")
+        elif name == "pi":
+            out["pi_gains"] = res("tuning/pi_gains.parquet")
+    return out

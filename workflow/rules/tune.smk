@@ -31,6 +31,7 @@ rule tune_pair:
     output:
         res("tuning/pairs/{model}_{region}.parquet"),
     params:
+        family=lambda wc: f"mpc_{wc.model}",
         engine=config["engine"],
         numerics=config["numerics"],
         mpc=config["mpc"],
@@ -57,6 +58,43 @@ rule tuning_weights:
         "../envs/airpath.yaml"
     script:
         "../scripts/tuning_weights.py"
+
+
+rule tune_pi:
+    input:
+        parameters=config["engine"]["parameters_file"],
+        steady_state=res("plant/steady_state.parquet"),
+        regions=res("tuning/regions.parquet"),
+    output:
+        res("tuning/pi/{region}.parquet"),
+    params:
+        family="pi",
+        engine=config["engine"],
+        numerics=config["numerics"],
+        mpc=config["mpc"],
+        tuning=config["tuning"],
+    resources:
+        mem_mb=1000,
+        runtime=20,
+    log:
+        res("logs/tuning/pi_{region}.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/tune_pair.py"
+
+
+rule pi_gains:
+    input:
+        expand(res("tuning/pi/{region}.parquet"), region=REGION_IDS),
+    output:
+        res("tuning/pi_gains.parquet"),
+    log:
+        res("logs/tuning/pi_gains.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/pi_gains.py"
 
 
 rule figure_regions:

@@ -201,7 +201,7 @@ properties:
     type: object
     additionalProperties: false
     required: [desired, spec, regions, points_per_region, fuel_step_mm3, min_step, t_before_s,
-               t_after_s, search, example_point]
+               t_after_s, search, pi, example_point]
     properties:
       desired:
         type: object
@@ -266,6 +266,29 @@ properties:
               q_x_egr: {$ref: "#/definitions/bounds"}
               r_egr: {$ref: "#/definitions/bounds"}
               r_vgt: {$ref: "#/definitions/bounds"}
+      pi:
+        type: object
+        additionalProperties: false
+        required: [start_log10, bounds_log10]
+        properties:
+          start_log10:
+            type: object
+            additionalProperties: false
+            required: [kp_vgt, ki_vgt, kp_egr, ki_egr]
+            properties:
+              kp_vgt: {type: number}
+              ki_vgt: {type: number}
+              kp_egr: {type: number}
+              ki_egr: {type: number}
+          bounds_log10:
+            type: object
+            additionalProperties: false
+            required: [kp_vgt, ki_vgt, kp_egr, ki_egr]
+            properties:
+              kp_vgt: {$ref: "#/definitions/bounds"}
+              ki_vgt: {$ref: "#/definitions/bounds"}
+              kp_egr: {$ref: "#/definitions/bounds"}
+              ki_egr: {$ref: "#/definitions/bounds"}
       example_point:
         type: object
         additionalProperties: false
@@ -299,5 +322,28 @@ properties:
           fuel_high_mm3: {$ref: "#/definitions/positive"}
           t_before_s: {$ref: "#/definitions/positive"}
           t_after_s: {$ref: "#/definitions/positive"}
+  robustness:
+    type: object
+    additionalProperties: false
+    required: [n_samples, seed, cycles]
+    properties:
+      n_samples: {type: integer, minimum: 1, maximum: 10000}
+      seed: {$ref: "#/definitions/seed"}
+      cycles: {type: array, items: {type: string}, minItems: 1, uniqueItems: true}
+      window_s:
+        type: array
+        items: {$ref: "#/definitions/nonnegative"}
+        minItems: 2
+        maxItems: 2
+      turbine_efficiency: {type: number, minimum: 0, exclusiveMaximum: 0.5}
+      turbine_flow: {type: number, minimum: 0, exclusiveMaximum: 0.5}
+      compressor_efficiency: {type: number, minimum: 0, exclusiveMaximum: 0.5}
+      compressor_flow: {type: number, minimum: 0, exclusiveMaximum: 0.5}
+      volumetric_efficiency: {type: number, minimum: 0, exclusiveMaximum: 0.5}
+      wall_heat_transfer: {type: number, minimum: 0, exclusiveMaximum: 0.5}
+      map_offset_max_bar: {$ref: "#/definitions/nonnegative"}
+      map_noise_std_bar: {$ref: "#/definitions/nonnegative"}
+      x_egr_delay_max_samples: {type: integer, minimum: 0, maximum: 100}
+      x_egr_bias_max_fraction: {type: number, minimum: 0, exclusiveMaximum: 1}
 required: [results_dir, engine, numerics, grid, setpoints, step_comparison, cycles, cycle_options, excitation,
-           ident, validation, figures, mpc, tuning, closed_loop]
+           ident, validation, figures, mpc, tuning, closed_loop, robustness]

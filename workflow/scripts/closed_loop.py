@@ -25,7 +25,9 @@ def main(log, smk):
                   weights=read_parquet(smk.input.weights),
                   mpc_cfg=MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc"))
     if "pi_gains" in smk.input.keys():
-        kw["pi_gains"] = read_parquet(smk.input.pi_gains)
+        mpc = smk.params.mpc
+        kw.update(pi_gains=read_parquet(smk.input.pi_gains), u_min=mpc["u_min"],
+                  u_max=mpc["u_max"], dt_s=smk.params.numerics["dt_control_s"])
     controller = build_controller(name, **kw)
     num = smk.params.numerics
     log.info("%s over %s: %d steps (%.0f s)", name, smk.wildcards.cycle, len(traj),

@@ -25,9 +25,10 @@ def region_table(regions: pd.DataFrame) -> RegionTable:
 
 def build_controller(name: str, *, lpv: LPVModel | None = None, weights: pd.DataFrame | None = None,
                      regions: RegionTable | None = None, mpc_cfg: MPCConfig | None = None,
-                     pi_gains: pd.DataFrame | None = None) -> Controller:
+                     pi_gains: pd.DataFrame | None = None, dt_s: float = 0.02,
+                     u_min=(0.0, 0.0), u_max=(100.0, 100.0)) -> Controller:
     """'ff_only', 'mpc_A' / 'mpc_B' / 'mpc_C' (needs lpv, weights, regions, mpc_cfg) or 'pi'
-    (needs pi_gains, regions)."""
+    (needs pi_gains, regions; dt_s and the input bounds u_min, u_max [%])."""
     if name == "ff_only":
         return FeedForwardOnly()
     if name.startswith("mpc_"):
@@ -40,5 +41,6 @@ def build_controller(name: str, *, lpv: LPVModel | None = None, weights: pd.Data
 
         if pi_gains is None or regions is None:
             raise InputError(name, "inputs", "tuned PI gains and regions")
-        return GainScheduledPI.from_table(pi_gains, regions)
+        return GainScheduledPI.from_table(pi_gains, regions, dt_s=dt_s, u_min=u_min,
+                                          u_max=u_max)
     raise InputError("closed loop", "controller", f"one of {CONTROLLERS}", name)

@@ -24,8 +24,9 @@ from airpath.errors import InputError
 # fewer iterations but polishes from a worse active-set guess (mean 1.4 %). The residual-only
 # termination test (no duality-gap test) shortens the long tails; a check every 5 iterations
 # costs less than it saves. OSQP's own Ruiz scaling is off: the problem is scaled already, and
-# OSQP would redo the equilibration on every matrix update. The caps bound the worst case (200
-# iterations, about 1 ms) well inside the 20 ms period; a capped solve falls back safely.
+# OSQP would redo the equilibration on every matrix update. The iteration cap bounds the worst
+# case (200 iterations, about 1 ms) well inside the 20 ms period; a capped solve falls back
+# safely. No time limit: a wall-clock cap would make results depend on the machine's load.
 DEFAULT_OSQP: dict[str, Any] = {
     "eps_abs": 1e-3,
     "eps_rel": 1e-3,
@@ -40,11 +41,10 @@ DEFAULT_OSQP: dict[str, Any] = {
     "scaling": 0,
     "rho": 0.1,
     "alpha": 1.6,
-    "time_limit": 0.01,
 }
 _OSQP_KEYS = set(DEFAULT_OSQP) | {
     "sigma", "eps_prim_inf", "eps_dual_inf", "scaled_termination", "adaptive_rho_fraction",
-    "adaptive_rho_tolerance", "delta", "polish_refine_iter", "rho_is_vec",
+    "adaptive_rho_tolerance", "delta", "polish_refine_iter", "rho_is_vec", "time_limit",
 }
 WARM_START_MODES = ("shift", "previous", "none")
 SOURCE = "config mpc"

@@ -66,3 +66,47 @@ def tip_in_out_figure(df: pd.DataFrame, png_path) -> None:
         ax[0, j].set_title(direction.replace("_", "-"))
     ax[0, 0].legend(loc="best")
     save(fig, png_path)
+
+
+def robustness_figure(samples: pd.DataFrame, cycle: str, png_path) -> None:
+    """Distributions over the Monte Carlo samples of each controller's mean |error|."""
+    names = list(dict.fromkeys(samples.controller))
+    fig, ax = figure(1, 2, width_in=9.0, height_in=3.8)
+    for j, (col, label, scale) in enumerate((("mean_abs_err_p_im_bar", "mean $|e_{p_{im}}|$ [bar]", 1),
+                                            ("mean_abs_err_x_egr", "mean $|e_{x_{egr}}|$ [%]", 100))):
+        a = ax[0, j]
+        data = [samples.loc[samples.controller == n, col].to_numpy() * scale for n in names]
+        box = a.boxplot(data, tick_labels=[LABELS.get(n, n) for n in names], patch_artist=True)
+        for patch, n in zip(box["boxes"], names, strict=True):
+            patch.set_facecolor(COLORS.get(n, "white"))
+            patch.set_alpha(0.5)
+        a.set_ylabel(label)
+        a.tick_params(axis="x", rotation=30)
+    n = samples["sample"].nunique()
+    fig.suptitle(f"Robustness over the {cycle.upper()}: {n} plant and sensor perturbations")
+    save(fig, png_path)
+
+
+def solve_time_figure(runs: dict[str, pd.DataFrame], cycle: str, period_ms: float,
+                      png_path) -> None:
+    """Controller step times: histogram and CDF against the control period, and iterations."""
+    fig, ax = figure(1, 3, width_in=12.0, height_in=3.8)
+    for name, df in runs.items():
+        t = np.sort(df.solve_time_ms.to_numpy())
+        c = COLORS.get(name)
+        ax[0, 0].hist(t, bins=np.logspace(np.log10(max(t.min(), 1e-3)), np.log10(period_ms), 60),
+                      histtype="step", color=c, label=LABELS.get(name, name))
+        ax[0, 1].plot(t, np.arange(1, t.size + 1) / t.size, color=c, label=LABELS.get(name, name))
+        ax[0, 2].hist(df.iterations, bins=40, histtype="step", color=c,
+                      label=LABELS.get(name, name))
+    for a in ax[0, :2]:
+        a.set_xscale("log")
+        a.axvline(period_ms, color="k", ls="--", lw=1.0, label=f"period {period_ms:g} ms")
+        a.set_xlabel("controller step time [ms]")
+    ax[0, 0].set_ylabel("steps")
+    ax[0, 1].set_ylabel("fraction of steps")
+    ax[0, 2].set_xlabel("OSQP iterations")
+    ax[0, 2].set_ylabel("steps")
+    ax[0, 0].legend(loc="best")
+    ax[0, 1].set_title(f"{cycle.upper()}: step times on this machine (an ECU is 10-50x slower)")
+    save(fig, png_path)

@@ -69,3 +69,19 @@ def tip_in_out_table(metrics: dict[tuple[str, str], dict]) -> pd.DataFrame:
             row[f"step_{o}"] = m[o].step_size
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def robustness_table(cycle: str, samples: pd.DataFrame) -> pd.DataFrame:
+    """Per controller over the Monte Carlo samples: mean and worst (max) of each tracking-error
+    statistic, the worst constraint violations and the total QP failures."""
+    rows = []
+    for name, g in samples.groupby("controller", sort=False):
+        row = {"cycle": cycle, "controller": name, "n_samples": len(g)}
+        for col in ERROR_COLUMNS:
+            row[f"{col}_mean"] = float(g[col].mean())
+            row[f"{col}_worst"] = float(g[col].max())
+        for col in ("max_violation_p_im_bar", "max_violation_x_egr", "max_violation_u_pct"):
+            row[f"{col}_worst"] = float(g[col].max())
+        row["qp_failures_total"] = int(g["qp_failures"].sum())
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,101 @@
+"""A production-style baseline: feed-forward plus two gain-scheduled PI loops with anti-windup.
+
+VGT [% closed] acts on p_im (closing the turbine raises boost), EGR [% open] on x_egr (opening
+the valve raises the EGR rate): u = u_ff + kp e + I, e = r - x, with the integrator I in input
+units. Anti-windup by back-calculation: when the commanded input saturates at [u_min, u_max],
+the integrator is driven towards the saturated value with time constant ``t_track_s``, so it
+does not wind up and the loop recovers as soon as the input leaves the bound. The gains are
+scheduled by the operating point's calibration region, like the MPC weights; keeping I in input
+units makes a gain switch cause only a proportional-term step, not an integrator jump.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+import pandas as pd
+
+from airpath.closed_loop import StepInfo
+from airpath.errors import InputError
+from airpath.tuning.regions import RegionTable
+
+GAIN_NAMES = ("kp_vgt", "ki_vgt", "kp_egr", "ki_egr")
+
+
+@dataclass(frozen=True)
+class PIGains:
+    """kp_vgt [% per bar], ki_vgt [% per bar s] on the p_im loop; kp_egr [% per unit x_egr],
+    ki_egr [% per unit x_egr s] on the x_egr loop. All >= 0."""
+
+    kp_vgt: float
+    ki_vgt: float
+    kp_egr: float
+    ki_egr: float
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = float(getattr(self, f.name))
+            if not (np.isfinite(v) and v >= 0):
+                raise InputError("PI gains", f.name, "a finite number >= 0", v)
+            object.__setattr__(self, f.name, v)
+
+
+class GainScheduledPI:
+    """Controller protocol of airpath.closed_loop: name 'pi'."""
+
+    name = "pi"
+
+    def __init__(self, gains: dict[int, PIGains], regions: RegionTable | None = None,
+                 dt_s: float = 0.02, u_min=(0.0, 0.0), u_max=(100.0, 100.0),
+                 t_track_s: float = 0.2):
+        if not gains:
+            raise InputError("pi", "gains", "at least one gain set")
+        if regions is None and len(gains) != 1:
+            raise InputError("pi", "regions", "a region table when gains differ by region")
+        if not (dt_s > 0 and t_track_s > 0):
+            raise InputError("pi", "dt_s/t_track_s", "positive times")
+        self.gains = dict(gains)
+        self.regions = regions
+        self.dt = float(dt_s)
+        self.t_track = float(t_track_s)
+        # Input order everywhere: [EGR, VGT]; the EGR loop acts on x_egr, VGT on p_im.
+        self.u_min = np.asarray(u_min, float)
+        self.u_max = np.asarray(u_max, float)
+        self._only = next(iter(self.gains.values())) if regions is None else None
+        self.integ = np.zeros(2)
+
+    @classmethod
+    def from_table(cls, table: pd.DataFrame, regions: RegionTable, **kw) -> GainScheduledPI:
+        """From the tuning artefact (region, kp_vgt, ki_vgt, kp_egr, ki_egr per row)."""
+        missing = [c for c in ("region", *GAIN_NAMES) if c not in table.columns]
+        if missing:
+            raise InputError("PI gains table", missing[0], "column present", "missing")
+        gains = {int(r.region): PIGains(*(float(getattr(r, g)) for g in GAIN_NAMES))
+                 for r in table.itertuples()}
+        return cls(gains, regions, **kw)
+
+    def _gains_at(self, speed_rpm: float, fuel_mm3: float) -> PIGains:
+        if self._only is not None:
+            return self._only
+        region = int(self.regions.lookup(speed_rpm, fuel_mm3))
+        if region not in self.gains:
+            raise InputError("pi", "gains", f"a gain set for region {region}")
+        return self.gains[region]
+
+    def reset(self, x0, u0, u_ff0) -> None:
+        # Start bumpless from the applied input: I = u0 - u_ff0 (zero at a steady start).
+        self.integ = np.asarray(u0, float) - np.asarray(u_ff0, float)
+
+    def step(self, x_k, r_k, u_ff_k, speed_rpm, fuel_mm3):
+        g = self._gains_at(speed_rpm, fuel_mm3)
+        e = np.asarray(r_k, float) - np.asarray(x_k, float)  # [p_im, x_egr]
+        kp = np.array([g.kp_egr, g.kp_vgt])
+        ki = np.array([g.ki_egr, g.ki_vgt])
+        e_u = np.array([e[1], e[0]])  # error seen by each input: EGR <- x_egr, VGT <- p_im
+        u_unsat = np.asarray(u_ff_k, float) + kp * e_u + self.integ
+        u = np.minimum(np.maximum(u_unsat, self.u_min), self.u_max)
+        # Integrate the error, and bleed off what the actuator could not deliver.
+        self.integ = self.integ + self.dt * (ki * e_u + (u - u_unsat) / self.t_track)
+        sat = int(np.sum(u != u_unsat))
+        return u, StepInfo(status="pi_saturated" if sat else "pi", iterations=0)

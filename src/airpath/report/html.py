@@ -1,0 +1,316 @@
+"""The study report: one self-contained HTML file (PNG figures embedded as base64).
+
+Sections: a short introduction, the findings (each claim of the study next to this run's
+number and a verdict, see :mod:`airpath.report.findings`), every table, every figure, the
+config, package versions and run times per stage. Knows nothing of Snakemake: the caller passes
+paths, the config and the control period.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import os
+import platform
+import re
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from importlib import metadata
+from pathlib import Path
+
+import pandas as pd
+import yaml
+
+from airpath.io import read_parquet
+from airpath.report.findings import STEP_COLUMNS, Finding, study_findings
+
+PACKAGES = ("airpath", "snakemake", "numpy", "scipy", "pandas", "pyarrow", "osqp", "sysidentpy",
+            "matplotlib", "numba")
+
+DONE_RE = re.compile(r"\b(\S+) done in ([0-9]+(?:\.[0-9]*)?(?:[eE][-+]?[0-9]+)?) s\s*$")
+
+# Captions of the known artefacts (regex on the file stem -> caption; {0} = the cycle).
+TABLE_CAPTIONS = (
+    (r"model_validation_(\w+)", "Open-loop validation of LPV Models A, B, C over the {0} "
+                                "(the study's Table I, there over the FTP)"),
+    (r"closed_loop_(\w+)", "Closed-loop tracking, solve times and constraint violations over "
+                           "the {0} (the study's Tables II/III)"),
+    (r"tip_in_out", "Fuel tip-in / tip-out at constant speed (the study's Fig. 9)"),
+    (r"robustness_(\w+)", "Robustness to plant and sensor error over the {0} (beyond the "
+                          "study)"),
+)
+FIGURE_CAPTIONS = (
+    (r"step_thermal_comparison", "Case I (steady-state walls) vs Case II (transient walls) step "
+                                 "response (the study's Figs. 2-3)"),
+    (r"setpoint_maps", "Set-point and feed-forward maps over the operating grid"),
+    (r"ident_validation_point", "Per-point identification validation, Models A and C "
+                                "(the study's Figs. 4-5)"),
+    (r"model_validation_(\w+)", "Open-loop validation of the LPV models over the {0} "
+                                "(the study's Fig. 6, there over the FTP)"),
+    (r"tuning_regions", "Calibration regions (the study's Fig. 7)"),
+    (r"tuning_example", "Automatic tuning example (the study's Fig. 8)"),
+    (r"tip_in_out", "Fuel tip-in / tip-out (the study's Fig. 9)"),
+    (r"closed_loop_(\w+)", "Closed-loop tracking over the {0} (the study's Figs. 10-11)"),
+    (r"solve_times_(\w+)", "Controller step times over the {0} against the control period"),
+    (r"robustness_(\w+)", "Robustness to plant and sensor error over the {0}"),
+)
+
+CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;max-width:1200px;
+margin:2em auto;padding:0 1em;color:#222;line-height:1.4}
+h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
+table{border-collapse:collapse;font-size:.85em;margin:.5em 0 1.5em}
+th,td{border:1px solid #ddd;padding:.25em .5em;text-align:left;vertical-align:top}
+th{background:#f4f4f4}td.num{text-align:right;font-variant-numeric:tabular-nums}
+.holds{background:#e3f5e1}.fails{background:#fbe3e1}.untested{background:#eee;color:#555}
+figure{margin:1em 0 2em}figure img{max-width:100%;border:1px solid #eee}
+figcaption{font-size:.9em;color:#444}pre{background:#f7f7f7;padding:1em;overflow-x:auto;
+font-size:.8em}.caption{font-weight:600;margin-bottom:.2em}.small{font-size:.85em;color:#555}
+"""
+
+
+# ---------------------------------------------------------------------------------------------
+# inputs: run times, versions, captions, collections
+# ---------------------------------------------------------------------------------------------
+
+
+def parse_run_times(logs_dir: str | os.PathLike, exclude: Iterable[str | os.PathLike] = ()
+                    ) -> pd.DataFrame:
+    """Run times per stage from the ``"<name> done in X s"`` lines of every ``*.log`` below
+    ``logs_dir``; the stage is the first folder under ``logs_dir`` (a log directly in it is its
+    own stage). Columns: stage, logs (files), finished (files with a done line), seconds (sum of
+    all done lines); a last row 'total'. ``exclude``: log files to skip (the report's own)."""
+    logs_dir = Path(logs_dir)
+    skip = {Path(p).resolve() for p in exclude}
+    rows: dict[str, dict] = {}
+    for path in sorted(logs_dir.rglob("*.log")) if logs_dir.is_dir() else []:
+        if path.resolve() in skip:
+            continue
+        rel = path.relative_to(logs_dir)
+        stage = rel.parts[0] if len(rel.parts) > 1 else rel.stem
+        row = rows.setdefault(stage, {"stage": stage, "logs": 0, "finished": 0, "seconds": 0.0})
+        row["logs"] += 1
+        times = [float(m.group(2)) for line in path.read_text(errors="replace").splitlines()
+                 if (m := DONE_RE.search(line))]
+        if times:
+            row["finished"] += 1
+            row["seconds"] += sum(times)
+    table = pd.DataFrame(list(rows.values()), columns=["stage", "logs", "finished", "seconds"])
+    total = {"stage": "total", "logs": int(table.logs.sum()),
+             "finished": int(table.finished.sum()), "seconds": float(table.seconds.sum())}
+    return pd.concat([table, pd.DataFrame([total])], ignore_index=True)
+
+
+def package_versions(names: Sequence[str] = PACKAGES) -> dict[str, str]:
+    """Installed versions of ``names`` ('not installed' when absent) and of Python."""
+    out = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    out["python"] = platform.python_version()
+    return out
+
+
+def _caption(stem: str, patterns) -> str:
+    for pattern, text in patterns:
+        m = re.fullmatch(pattern, stem)
+        if m:
+            return text.format(*(g.upper() for g in m.groups()))
+    return stem.replace("_", " ").capitalize()
+
+
+def table_caption(stem: str) -> str:
+    """A caption for a table from its file stem (known artefacts get the study's reference)."""
+    return _caption(stem, TABLE_CAPTIONS)
+
+
+def figure_caption(stem: str) -> str:
+    """A caption for a figure from its file stem."""
+    return _caption(stem, FIGURE_CAPTIONS)
+
+
+def collect_tables(tables_dir: str | os.PathLike) -> dict[str, pd.DataFrame]:
+    """Every ``*.csv`` in ``tables_dir`` (sorted by name), keyed by file stem."""
+    d = Path(tables_dir)
+    return {p.stem: pd.read_csv(p) for p in sorted(d.glob("*.csv"))} if d.is_dir() else {}
+
+
+def collect_figures(figures_dir: str | os.PathLike) -> dict[str, Path]:
+    """Every ``*.png`` in ``figures_dir`` (sorted by name), keyed by file stem."""
+    d = Path(figures_dir)
+    return {p.stem: p for p in sorted(d.glob("*.png"))} if d.is_dir() else {}
+
+
+def read_optional_csv(path: str | os.PathLike | None) -> pd.DataFrame | None:
+    """The table at ``path``, or None when there is none (its finding is then not tested)."""
+    return pd.read_csv(path) if path is not None and Path(path).exists() else None
+
+
+def cycle_tables(paths: Iterable[str | os.PathLike], prefix: str) -> dict[str, pd.DataFrame | None]:
+    """{cycle: table or None} from paths named ``<prefix><cycle>.csv``."""
+    return {Path(p).stem.removeprefix(prefix): read_optional_csv(p) for p in paths}
+
+
+# ---------------------------------------------------------------------------------------------
+# rendering
+# ---------------------------------------------------------------------------------------------
+
+
+def _esc(x) -> str:
+    return html.escape(str(x))
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        if v != v:
+            return "—"
+        return f"{v:.1f}" if 1e3 <= abs(v) < 1e9 else f"{v:.4g}"
+    return str(v)
+
+
+def html_table(df: pd.DataFrame, caption: str = "") -> str:
+    """A DataFrame as an HTML table (numbers right-aligned, 4 significant digits)."""
+    head = "".join(f"<th>{_esc(c)}</th>" for c in df.columns)
+    body = []
+    for row in df.itertuples(index=False):
+        cells = []
+        for v in row:
+            num = isinstance(v, int | float) and not isinstance(v, bool)
+            cells.append(f"<td{' class=num' if num else ''}>{_esc(_fmt(v))}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    cap = f"<div class=caption>{_esc(caption)}</div>" if caption else ""
+    return f"{cap}<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+
+
+def findings_table(findings: Sequence[Finding]) -> str:
+    """The findings as an HTML table, one coloured verdict per row."""
+    cls = {True: "holds", False: "fails", None: "untested"}
+    rows = []
+    for f in findings:
+        rows.append(
+            f"<tr class={cls[f.holds]}><td>{_esc(f.id)}</td><td>{_esc(f.claim)}</td>"
+            f"<td>{_esc(f.study)}</td><td>{_esc(f.this_run)}</td>"
+            f"<td><b>{_esc(f.verdict)}</b></td><td>{_esc(f.criterion)}</td>"
+            f"<td>{_esc(f.note)}</td></tr>")
+    head = "".join(f"<th>{h}</th>" for h in ("#", "Claim", "Study", "This run", "Verdict",
+                                             "Criterion", "Note"))
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+
+
+def _img(path: Path) -> str:
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    return f'<img alt="{_esc(path.stem)}" src="data:image/png;base64,{data}">'
+
+
+def _config_text(config: Mapping) -> str:
+    try:
+        return yaml.safe_dump(json.loads(json.dumps(config, default=str)), sort_keys=False)
+    except (TypeError, ValueError, yaml.YAMLError):
+        return json.dumps(config, default=str, indent=2)
+
+
+def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame],
+                  figures: Mapping[str, Path], config: Mapping, versions: Mapping[str, str],
+                  run_times: pd.DataFrame, results_dir: str = "results",
+                  title: str = "airpath study report") -> str:
+    """The report as one HTML string (findings first, then tables, figures, config, versions,
+    run times)."""
+    counts = {v: sum(f.verdict == v for f in findings)
+              for v in ("holds", "does not hold", "not tested")}
+    cycles = ", ".join(c.upper() for c in sorted(config.get("cycles", {}))) or "none"
+    toc = "".join(f'<li><a href="#{a}">{t}</a></li>' for a, t in (
+        ("findings", "Findings"), ("tables", "Tables"), ("figures", "Figures"),
+        ("config", "Config"), ("versions", "Package versions"), ("run-times", "Run times")))
+    parts = [
+        "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
+        f"<title>{_esc(title)}</title><style>{CSS}</style></head><body>",
+        f"<h1>{_esc(title)}</h1>",
+        "<p>This report puts the findings of the ACC 2022 study <i>model predictive air-path "
+        "control of a diesel engine</i> (developed on a GT-Power model with transient wall "
+        "temperatures) next to this run of the open reproduction on a mean-value engine model "
+        "(Wahlstrom-Eriksson, rescaled). The verdicts are computed from this run's artefacts "
+        "with the criteria printed beside them; a claim without the data to test it is marked "
+        "<i>not tested</i> with the reason. Agreement is not the goal: the engine differs from "
+        "the study's, so a claim that does not hold here is a result, not an error.</p>",
+        f"<p class=small>Results folder: <code>{_esc(results_dir)}</code>; cycles: "
+        f"{_esc(cycles)}; findings: {counts['holds']} hold, {counts['does not hold']} do not "
+        f"hold, {counts['not tested']} not tested.</p>",
+        f"<ul>{toc}</ul>",
+        "<h2 id=findings>Findings</h2>",
+        "<p class=small>Changes are of the mean absolute tracking / prediction error against "
+        "the reference, in %. Response times are 90 % times (t90). The study's numbers are "
+        "from its Tables I-III and Section V.</p>",
+        findings_table(findings),
+        "<h2 id=tables>Tables</h2>",
+    ]
+    if not tables:
+        parts.append("<p>No tables in this run.</p>")
+    for stem, df in tables.items():
+        parts.append(f'<section id="table-{_esc(stem)}">'
+                     + html_table(df, f"{table_caption(stem)} — tables/{stem}.csv")
+                     + "</section>")
+    parts.append("<h2 id=figures>Figures</h2>")
+    if not figures:
+        parts.append("<p>No figures in this run.</p>")
+    for stem, path in figures.items():
+        parts.append(f'<figure id="figure-{_esc(stem)}">{_img(path)}<figcaption>'
+                     f"{_esc(figure_caption(stem))} — figures/{_esc(stem)}.png"
+                     "</figcaption></figure>")
+    parts += [
+        "<h2 id=config>Config</h2>",
+        f"<pre>{_esc(_config_text(config))}</pre>",
+        "<h2 id=versions>Package versions</h2>",
+        html_table(pd.DataFrame({"package": list(versions), "version": list(versions.values())})),
+        "<h2 id=run-times>Run times</h2>",
+        "<p class=small>Sum of the <code>done in X s</code> lines of each stage's job logs "
+        "(logs/&lt;stage&gt;/). Jobs run in parallel, so the wall time of the run is shorter "
+        "than the total.</p>",
+        html_table(run_times),
+        "</body></html>",
+    ]
+    return "\n".join(parts)
+
+
+def build_report(*, step_comparison: str | os.PathLike | None,
+                 validation: Iterable[str | os.PathLike],
+                 closed_loop: Iterable[str | os.PathLike],
+                 tip_in_out: str | os.PathLike | None, results_dir: str | os.PathLike,
+                 config: Mapping, period_ms: float, exclude_logs: Iterable = ()
+                 ) -> tuple[str, list[Finding]]:
+    """Read the artefacts, compute the findings and render the report.
+
+    ``validation`` / ``closed_loop``: paths ``model_validation_<cycle>.csv`` /
+    ``closed_loop_<cycle>.csv`` (missing files give "not tested"); the tables and figures
+    sections show every CSV in ``<results_dir>/tables`` and PNG in ``<results_dir>/figures``;
+    run times come from ``<results_dir>/logs``. Returns (html, findings).
+    """
+    results_dir = Path(results_dir)
+    step = None
+    if step_comparison is not None and Path(step_comparison).exists():
+        step = read_parquet(step_comparison, STEP_COLUMNS)
+    findings = study_findings(step, cycle_tables(validation, "model_validation_"),
+                              read_optional_csv(tip_in_out),
+                              cycle_tables(closed_loop, "closed_loop_"), period_ms=period_ms)
+    text = render_report(findings, collect_tables(results_dir / "tables"),
+                         collect_figures(results_dir / "figures"), config, package_versions(),
+                         parse_run_times(results_dir / "logs", exclude_logs),
+                         results_dir=str(results_dir))
+    return text, findings
+
+
+def write_text_atomic(text: str, path: str | os.PathLike) -> None:
+    """Write ``text`` to ``path`` through a temp file in the same folder and os.replace."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; the report is meant to be shared
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)

@@ -1,0 +1,272 @@
+"""Tests of the study report: each finding's verdict follows the numbers of small synthetic
+artefacts written to tmp_path (and flips when they flip), missing inputs give "not tested",
+the HTML holds every table, figure, the config and versions, and run times sum per stage."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from airpath.report import findings as fd
+from airpath.report.html import build_report, parse_run_times, write_text_atomic
+
+PNG = b"\x89PNG\r\n\x1a\n" + b"not really an image"
+
+
+# ---------------------------------------------------------------------------------------------
+# synthetic artefacts
+# ---------------------------------------------------------------------------------------------
+
+
+def step_frame(tau_i: float, tau_ii: float) -> pd.DataFrame:
+    """Fuel step at 10 s (first-order p_im responses, time constants tau_i / tau_ii), then an
+    EGR step at 40 s that ends the segment; both cases share the steady states."""
+    t = np.round(np.arange(0, 50, 0.02), 10)
+    frames = []
+    for case, tau in (("I", tau_i), ("II", tau_ii)):
+        p = 1.2 + 0.3 * np.where(t >= 10, 1 - np.exp(-(t - 10) / tau), 0.0)
+        frames.append(pd.DataFrame({
+            "t_s": t, "case": case, "fuel_mm3": np.where(t >= 10, 60.0, 40.0),
+            "speed_rpm": 2000.0, "u_egr_pct": np.where(t >= 40, 20.0, 10.0),
+            "u_vgt_pct": 60.0, "p_im_bar": p, "x_egr": 0.1}))
+    return pd.concat(frames, ignore_index=True)
+
+
+def validation_table(cycle="whtc", p=(0.04, 0.03, 0.03), x=(0.02, 0.019, 0.018)):
+    return pd.DataFrame({"cycle": cycle, "model": ["A", "B", "C"], "mean_abs_err_p_im_bar": p,
+                         "mean_abs_err_x_egr": x, "std_abs_err_p_im_bar": 0.1,
+                         "std_abs_err_x_egr": 0.02})
+
+
+def closed_loop_table(cycle="whtc", p=(0.08, 0.07, 0.06, 0.12), x=(0.012, 0.013, 0.010, 0.05),
+                      solve_max=(5.0, 6.0, 7.0, 0.01), failures=(0, 0, 0, 0),
+                      controllers=("mpc_A", "mpc_B", "mpc_C", "ff_only")):
+    n = len(controllers)
+    return pd.DataFrame({
+        "cycle": cycle, "controller": list(controllers), "mean_abs_err_p_im_bar": p[:n],
+        "mean_abs_err_x_egr": x[:n], "std_abs_err_p_im_bar": 0.1, "std_abs_err_x_egr": 0.02,
+        "n_samples": 3000, "solve_time_median_ms": 0.2, "solve_time_p99_ms": 0.5,
+        "solve_time_max_ms": solve_max[:n], "qp_failures": failures[:n]})
+
+
+def tip_table(t90=1.5, overshoot=2.0, sse=0.5):
+    rows = []
+    for ctl in ("mpc_A", "mpc_B", "mpc_C"):
+        for direction in ("tip_in", "tip_out"):
+            rows.append({"controller": ctl, "direction": direction,
+                         "response_time_p_im_s": t90, "overshoot_p_im_pct": overshoot,
+                         "steady_state_error_p_im_pct": sse, "step_p_im": 0.4,
+                         "response_time_x_egr_s": 1.0, "overshoot_x_egr_pct": 1.0,
+                         "steady_state_error_x_egr_pct": 0.1, "step_x_egr": -0.06})
+    return pd.DataFrame(rows)
+
+
+def write_run(root, step=None, validation=None, closed=None, tip=None, figures=("a_b",),
+              extra_tables=None):
+    """A results folder with the given artefacts (None: not written); returns build kwargs."""
+    (root / "tables").mkdir(parents=True, exist_ok=True)
+    (root / "figures").mkdir(parents=True, exist_ok=True)
+    (root / "plant").mkdir(parents=True, exist_ok=True)
+    if step is not None:
+        step.to_parquet(root / "plant" / "step_thermal_comparison.parquet")
+    if validation is not None:
+        validation.to_csv(root / "tables" / "model_validation_whtc.csv", index=False)
+    if closed is not None:
+        closed.to_csv(root / "tables" / "closed_loop_whtc.csv", index=False)
+    if tip is not None:
+        tip.to_csv(root / "tables" / "tip_in_out.csv", index=False)
+    for name, df in (extra_tables or {}).items():
+        df.to_csv(root / "tables" / f"{name}.csv", index=False)
+    for name in figures:
+        (root / "figures" / f"{name}.png").write_bytes(PNG)
+    return dict(step_comparison=root / "plant" / "step_thermal_comparison.parquet",
+                validation=[root / "tables" / "model_validation_whtc.csv"],
+                closed_loop=[root / "tables" / "closed_loop_whtc.csv"],
+                tip_in_out=root / "tables" / "tip_in_out.csv", results_dir=root,
+                config={"cycles": {"whtc": {"file": "x.csv"}}, "mpc": {"dt_s": 0.02}},
+                period_ms=20.0)
+
+
+def verdicts(findings, fid, contains=""):
+    return [f.holds for f in findings if f.id == fid and contains in f.claim]
+
+
+# ---------------------------------------------------------------------------------------------
+# verdicts follow the numbers
+# ---------------------------------------------------------------------------------------------
+
+
+def test_thermal_step_verdict_flips(tmp_path):
+    slow = build_report(**write_run(tmp_path / "a", step=step_frame(1.0, 5.0)))[1]
+    fast = build_report(**write_run(tmp_path / "b", step=step_frame(5.0, 1.0)))[1]
+    close = build_report(**write_run(tmp_path / "c", step=step_frame(1.0, 1.2)))[1]
+    (f1,) = [f for f in slow if f.id == "1"]
+    assert f1.holds is True and "fuel +20 mm3 at t = 10 s" in f1.claim
+    # t90 of a first-order lag is tau ln 10, rounded up to the next 20 ms sample
+    t90 = {tau: np.ceil(tau * np.log(10) / 0.02) * 0.02 for tau in (1.0, 5.0)}
+    assert f1.this_run.startswith(f"Case I {t90[1.0]:.3g} s, Case II {t90[5.0]:.3g} s")
+    assert verdicts(fast, "1") == [False]
+    assert verdicts(close, "1") == [False]
+
+
+def test_model_validation_verdicts_flip(tmp_path):
+    good = build_report(**write_run(tmp_path / "a", validation=validation_table()))[1]
+    bad = build_report(**write_run(tmp_path / "b", validation=validation_table(
+        p=(0.03, 0.04, 0.03), x=(0.018, 0.019, 0.02))))[1]
+    assert verdicts(good, "2", "WHTC") == [True] and verdicts(good, "3", "WHTC") == [True]
+    assert verdicts(bad, "2", "WHTC") == [False] and verdicts(bad, "3", "WHTC") == [False]
+    # the study's Table I is over the FTP, which this project cannot run
+    assert verdicts(good, "2", "FTP") == [None] and verdicts(good, "3", "FTP") == [None]
+    (ftp,) = [f for f in good if f.id == "2" and "FTP" in f.claim]
+    assert ftp.note.startswith("not tested:") and "FTP" in ftp.note
+    assert "-30.0 %" in ftp.study and "-29.1 %" in ftp.study
+
+
+def test_margin_defines_better():
+    # 0.5 % lower is within the 1 % margin: not "better"
+    t = validation_table(p=(0.04, 0.0398, 0.0398))
+    assert verdicts(fd.model_validation_findings({"whtc": t}), "2", "WHTC") == [False]
+    assert verdicts(fd.model_validation_findings({"whtc": t}, margin_pct=0.1), "2",
+                    "WHTC") == [True]
+
+
+def test_closed_loop_verdicts_flip(tmp_path):
+    good = build_report(**write_run(tmp_path / "a", closed=closed_loop_table()))[1]
+    bad = build_report(**write_run(tmp_path / "b", closed=closed_loop_table(
+        p=(0.06, 0.07, 0.08, 0.065), x=(0.010, 0.013, 0.012, 0.011),
+        solve_max=(25.0, 6.0, 7.0, 0.01), failures=(0, 3, 0, 0))))[1]
+    for fid in ("5", "6", "7", "C1", "C2"):
+        assert verdicts(good, fid, "WHTC") == [True], fid
+        assert verdicts(bad, fid, "WHTC") == [False], fid
+    for fid in ("5", "7"):
+        assert verdicts(good, fid, "FTP") == [None]
+
+
+def test_ff_only_needs_both_errors_much_worse():
+    # p_im +50 %, x_egr +10 %: not "much worse" (both must be >= 20 %)
+    t = closed_loop_table(p=(0.08, 0.07, 0.06, 0.12), x=(0.010, 0.013, 0.009, 0.011))
+    assert verdicts(fd.closed_loop_findings({"whtc": t}), "7", "WHTC") == [False]
+    assert verdicts(fd.closed_loop_findings({"whtc": t}, much_worse_pct=5.0), "7",
+                    "WHTC") == [True]
+
+
+def test_pi_baseline(tmp_path):
+    ctl = ("mpc_A", "mpc_B", "mpc_C", "ff_only", "pi")
+    worse_pi = closed_loop_table(p=(0.08, 0.07, 0.06, 0.12, 0.1), x=(0.012, 0.013, 0.01, 0.05,
+                                 0.02), solve_max=(1, 1, 1, 0, 0), failures=(0,) * 5,
+                                 controllers=ctl)
+    better_pi = closed_loop_table(p=(0.08, 0.07, 0.06, 0.12, 0.05), x=(0.012, 0.013, 0.01,
+                                  0.05, 0.02), solve_max=(1, 1, 1, 0, 0), failures=(0,) * 5,
+                                  controllers=ctl)
+    assert verdicts(fd.closed_loop_findings({"whtc": worse_pi}), "PI") == [True]
+    assert verdicts(fd.closed_loop_findings({"whtc": better_pi}), "PI") == [False]
+    assert verdicts(fd.closed_loop_findings({"whtc": closed_loop_table()}), "PI") == [None]
+
+
+@pytest.mark.parametrize("kw, fails4, fails8", [
+    ({}, False, False),
+    ({"t90": 2.5}, True, False),
+    ({"t90": float("inf")}, True, False),
+    ({"overshoot": 6.0}, True, False),
+    ({"sse": -3.0}, False, True),
+])
+def test_tip_in_out_verdicts(tmp_path, kw, fails4, fails8):
+    found = build_report(**write_run(tmp_path, tip=tip_table(**kw)))[1]
+    assert verdicts(found, "4") == [not fails4] * 3
+    assert verdicts(found, "8") == [not fails8] * 3
+
+
+def test_missing_inputs_are_not_tested(tmp_path):
+    found = build_report(**write_run(tmp_path))[1]
+    assert found and all(f.holds is None for f in found)
+    assert all(f.note.startswith("not tested: ") for f in found)
+    assert any("step comparison" in f.note for f in found if f.id == "1")
+    assert any("missing" in f.note for f in found if f.id == "5")
+
+
+def test_order_is_the_studys():
+    found = fd.study_findings(step_frame(1.0, 5.0), {"whtc": validation_table()}, tip_table(),
+                              {"whtc": closed_loop_table()})
+    ids = [f.id for f in found]
+    first = [ids.index(i) for i in ("1", "2", "3", "4", "5", "6", "7", "8", "C1", "PI")]
+    assert first == sorted(first)
+
+
+# ---------------------------------------------------------------------------------------------
+# the HTML
+# ---------------------------------------------------------------------------------------------
+
+
+def test_html_has_every_table_figure_config_and_versions(tmp_path):
+    kw = write_run(tmp_path, step=step_frame(1.0, 5.0), validation=validation_table(),
+                   closed=closed_loop_table(), tip=tip_table(),
+                   figures=("closed_loop_whtc", "solve_times", "zz_new"),
+                   extra_tables={"robustness_whtc": pd.DataFrame({"case": ["nominal"],
+                                                                  "marker_value": [0.98765]})})
+    kw["config"]["closed_loop"] = {"window_s": [0, 600], "unique_key_xyz": 1}
+    text, found = build_report(**kw)
+    for stem in ("closed_loop_whtc", "model_validation_whtc", "tip_in_out", "robustness_whtc"):
+        assert f"tables/{stem}.csv" in text
+    assert "0.9877" in text and "nominal" in text
+    imgs = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,([^"]+)"', text)
+    assert [a for a, _ in imgs] == ["closed_loop_whtc", "solve_times", "zz_new"]
+    assert "Solve times" in text and "Zz new" in text        # captions from the file names
+    assert 'id=config' in text and "unique_key_xyz: 1" in text
+    assert 'id=versions' in text
+    for pkg in ("snakemake", "numpy", "scipy", "pandas", "pyarrow", "osqp", "sysidentpy",
+                "matplotlib", "numba", "python"):
+        assert f"<td>{pkg}</td>" in text
+    assert text.index("id=findings") < text.index("id=tables") < text.index("id=figures") \
+        < text.index("id=config") < text.index("id=versions") < text.index("id=run-times")
+    for f in found:
+        assert f.verdict in text
+
+
+def test_atomic_write(tmp_path):
+    out = tmp_path / "sub" / "report.html"
+    write_text_atomic("<html>é</html>", out)
+    assert out.read_text(encoding="utf-8") == "<html>é</html>"
+    assert [p.name for p in out.parent.iterdir()] == ["report.html"]
+
+
+# ---------------------------------------------------------------------------------------------
+# run times
+# ---------------------------------------------------------------------------------------------
+
+
+def test_run_times_sum_per_stage(tmp_path):
+    logs = tmp_path / "logs"
+
+    def log(rel, *lines):
+        p = logs / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text("".join(f"{ln}\n" for ln in lines))
+        return p
+
+    log("tuning/A_1.log", "04:00:00 airpath.tune_pair INFO start",
+        "04:00:10 airpath.tune_pair INFO tune_pair done in 12.5 s")
+    log("tuning/A_2.log", "04:00:10 airpath.tune_pair INFO tune_pair done in 7.5 s")
+    log("tuning/B_1.log", "04:00:01 airpath.tune_pair INFO tune_pair failed")  # unfinished
+    log("closed_loop/whtc/mpc_A.log", "x mpc_A whtc: 100% (30000/30000), 8.5 s",
+        "x airpath.closed_loop INFO closed_loop done in 8.9 s")
+    log("closed_loop/tip_in_out.log", "x airpath.tip_in_out INFO tip_in_out done in 1.1 s")
+    log("solo.log", "x airpath.solo INFO solo done in 2 s")
+    own = log("report/report.log", "x airpath.report INFO report done in 100.0 s")
+    t = parse_run_times(logs, exclude=[own]).set_index("stage")
+    assert list(t.index) == ["closed_loop", "solo", "tuning", "total"]
+    assert t.loc["tuning", "seconds"] == pytest.approx(20.0)
+    assert (t.loc["tuning", "logs"], t.loc["tuning", "finished"]) == (3, 2)
+    assert t.loc["closed_loop", "seconds"] == pytest.approx(10.0)
+    assert t.loc["solo", "seconds"] == pytest.approx(2.0)
+    assert t.loc["total", "seconds"] == pytest.approx(32.0)
+    assert t.loc["total", "logs"] == 6
+    assert parse_run_times(logs).set_index("stage").loc["total", "seconds"] == \
+        pytest.approx(132.0)
+
+
+def test_run_times_without_logs(tmp_path):
+    t = parse_run_times(tmp_path / "nothing")
+    assert list(t.stage) == ["total"] and t.seconds.iloc[0] == 0.0

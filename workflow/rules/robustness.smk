@@ -1,0 +1,75 @@
+# Beyond the study: Monte Carlo robustness to plant and sensor error, real-time evidence.
+
+ROBUST = config["robustness"]
+SAMPLES = list(range(ROBUST["n_samples"]))
+
+
+wildcard_constraints:
+    sample="[0-9]+",
+
+
+rule robustness_sample:
+    input:
+        unpack(all_controller_inputs),
+        parameters=config["engine"]["parameters_file"],
+        trajectory=res("cycles/{cycle}.parquet"),
+    output:
+        res("robustness/{cycle}/sample_{sample}.parquet"),
+    params:
+        engine=config["engine"],
+        numerics=config["numerics"],
+        mpc=config["mpc"],
+        robustness=ROBUST,
+        controllers=CONTROLLERS,
+        window_s=lambda wc: ROBUST.get("window_s", config["closed_loop"]["window_s"]),
+    resources:
+        mem_mb=1500,
+        runtime=30,
+    log:
+        res("logs/robustness/{cycle}/sample_{sample}.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/robustness_sample.py"
+
+
+rule robustness_table:
+    input:
+        expand(res("robustness/{{cycle}}/sample_{sample}.parquet"), sample=SAMPLES),
+    output:
+        table=res("tables/robustness_{cycle}.csv"),
+        samples=res("robustness/{cycle}/samples.parquet"),
+    log:
+        res("logs/tables/robustness_{cycle}.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/robustness_table.py"
+
+
+rule figure_robustness:
+    input:
+        res("robustness/{cycle}/samples.parquet"),
+    output:
+        res("figures/robustness_{cycle}.png"),
+    log:
+        res("logs/figures/robustness_{cycle}.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/figure_robustness.py"
+
+
+rule figure_solve_times:
+    input:
+        expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
+    output:
+        res("figures/solve_times_{cycle}.png"),
+    params:
+        dt_s=config["numerics"]["dt_control_s"],
+    log:
+        res("logs/figures/solve_times_{cycle}.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/figure_solve_times.py"

@@ -1,0 +1,54 @@
+"""Rule robustness_sample: every controller on one perturbed plant with one set of sensor errors."""
+
+import numba
+import pandas as pd
+
+from airpath.closed_loop import run_closed_loop, tracking_errors
+from airpath.control.factory import build_controller, region_table
+from airpath.engine.params import params_from_config
+from airpath.engine.torque import cycle_window
+from airpath.io import read_parquet, write_parquet
+from airpath.logs import run_logged
+from airpath.lpv import LPVModel
+from airpath.mpc import MPCConfig
+from airpath.report.tables import constraint_violations
+from airpath.robustness import RobustnessSpec, perturbed_params, sample_draw, sensors_for
+
+
+def main(log, smk):
+    numba.set_num_threads(1)
+    rob = dict(smk.params.robustness)
+    spec = RobustnessSpec(**{k: v for k, v in rob.items()
+                             if k not in ("n_samples", "seed", "window_s", "cycles")})
+    sample = int(smk.wildcards.sample)
+    draw = sample_draw(spec, rob["seed"], sample)
+    log.info("sample %d: %s", sample, draw)
+    nominal = params_from_config(smk.params.engine)
+    plant = perturbed_params(nominal, draw)
+    traj = cycle_window(read_parquet(smk.input.trajectory), smk.params.window_s)
+    num, mpc = smk.params.numerics, smk.params.mpc
+    regions = region_table(read_parquet(smk.input.regions))
+    rows = []
+    for name in smk.params.controllers:
+        kw = {"regions": regions}
+        if name.startswith("mpc_"):
+            kw.update(lpv=LPVModel.from_table(read_parquet(smk.input[f"lpv_{name[-1]}"])),
+                      weights=read_parquet(smk.input.weights),
+                      mpc_cfg=MPCConfig.from_dict(dict(mpc), source="config: mpc"))
+        elif name == "pi":
+            kw.update(pi_gains=read_parquet(smk.input.pi_gains), u_min=mpc["u_min"],
+                      u_max=mpc["u_max"], dt_s=num["dt_control_s"])
+        ctl = build_controller(name, **kw)
+        df = run_closed_loop(plant, traj, ctl, num["dt_control_s"], num["substeps"],
+                             sensors=sensors_for(spec, draw))
+        row = {"sample": sample, "controller": name, **draw}
+        row.update(tracking_errors(df))
+        row.update(constraint_violations(df, mpc["x_min"], mpc["x_max"], mpc["u_min"],
+                                         mpc["u_max"]))
+        row["qp_failures"] = int(df.fallback.sum())
+        rows.append(row)
+        log.info("%s: %s", name, {k: round(v, 5) for k, v in tracking_errors(df).items()})
+    write_parquet(pd.DataFrame(rows), smk.output[0])
+
+
+run_logged("robustness_sample", snakemake.log[0], main, snakemake)
