@@ -23,11 +23,11 @@ rule report:
         # stages beyond the study, when their rules are part of the workflow
         solve_times=lambda wc: (
             expand(res("figures/solve_times_{cycle}.png"), cycle=CYCLES)
-            if hasattr(rules, "figure_solve_times") else []),
+            if workflow.is_rule("figure_solve_times") else []),
         robustness=lambda wc: (
             expand(res("tables/robustness_{cycle}.csv"), cycle=config["robustness"]["cycles"])
             + expand(res("figures/robustness_{cycle}.png"), cycle=config["robustness"]["cycles"])
-            if hasattr(rules, "robustness_table") and hasattr(rules, "figure_robustness")
+            if workflow.is_rule("robustness_table") and workflow.is_rule("figure_robustness")
             else []),
     output:
         res("report.html"),

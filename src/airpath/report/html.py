@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import numbers
 import os
 import platform
 import re
@@ -164,7 +165,8 @@ def _esc(x) -> str:
 
 
 def _fmt(v) -> str:
-    if isinstance(v, float):
+    if isinstance(v, numbers.Real) and not isinstance(v, numbers.Integral | bool):
+        v = float(v)
         if v != v:
             return "—"
         return f"{v:.1f}" if 1e3 <= abs(v) < 1e9 else f"{v:.4g}"
@@ -178,7 +180,7 @@ def html_table(df: pd.DataFrame, caption: str = "") -> str:
     for row in df.itertuples(index=False):
         cells = []
         for v in row:
-            num = isinstance(v, int | float) and not isinstance(v, bool)
+            num = isinstance(v, numbers.Real) and not isinstance(v, bool)
             cells.append(f"<td{' class=num' if num else ''}>{_esc(_fmt(v))}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     cap = f"<div class=caption>{_esc(caption)}</div>" if caption else ""

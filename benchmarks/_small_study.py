@@ -1,0 +1,43 @@
+"""Shared set-up for the benchmarks: the default engine, its maps and an LPV model.
+
+With an artefact folder (``--results results``) the study's own maps and LPV tables are used;
+without one, a 3 x 3 study is built in-process (about 10 s), so a fresh clone can benchmark.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def engine():
+    from airpath.engine.params import params_from_config
+
+    cfg = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    return params_from_config(cfg["engine"], base_dir=ROOT), cfg
+
+
+def maps_and_lpv(results: str | None, model: str = "B"):
+    from airpath.engine.maps import SetpointSpec, build_setpoint_maps
+    from airpath.engine.torque import OperatingMaps
+    from airpath.ident.experiments import ExcitationSpec, identify_grid, run_excitation
+    from airpath.ident.point import IdentConfig
+    from airpath.lpv import LPVModel
+
+    params, cfg = engine()
+    if results:
+        r = ROOT / results
+        steady = pd.read_parquet(r / "plant" / "steady_state.parquet")
+        lpv = LPVModel.from_table(pd.read_parquet(r / "lpv" / f"model_{model}.parquet"))
+        return params, OperatingMaps(steady), lpv, steady
+    steady = build_setpoint_maps(params, np.array([800.0, 1600.0, 2400.0]),
+                                 np.array([10.0, 50.0, 90.0]), SetpointSpec(**cfg["setpoints"]))
+    data = run_excitation(params, steady, ExcitationSpec(duration_s=20.0), transient=True,
+                          experiments=("egr_vgt",), dt_s=0.02, substeps=4)
+    rows = identify_grid(data, steady, "B", IdentConfig())
+    return params, OperatingMaps(steady), LPVModel.from_table(rows, name="B"), steady

@@ -1,0 +1,64 @@
+"""Closed-loop speed: one 600 s WHTC run (Case II plant + MPC every 20 ms), against the plant
+driven by the feed-forward alone (no controller cost) in the same process.
+
+    python benchmarks/closed_loop.py [--results results] [--repeats 3]
+
+Last line: JSON with realtime_factor (simulated s per wall s; target >= 30, i.e. <= 20 s),
+the baseline's and the controller's share of the time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _small_study import ROOT, maps_and_lpv  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--results", default=None, help="artefact folder with plant/ and lpv/")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    from airpath.closed_loop import FeedForwardOnly, run_closed_loop
+    from airpath.control.mpc_controller import RegionScheduledMPC
+    from airpath.engine.cycles import denormalise, load_cycle, resample
+    from airpath.engine.torque import cycle_trajectory
+    from airpath.mpc import MPCConfig, MPCWeights
+
+    params, maps, lpv, _ = maps_and_lpv(args.results)
+    curve = maps.full_load_curve(800.0, 3000.0)
+    den = denormalise(load_cycle(ROOT / "resources/cycles/whtc.csv", "whtc"), curve)
+    traj = cycle_trajectory(maps, resample(den, 0.02, t_start_s=1, t_end_s=601))
+    w = MPCWeights(q_p_im=10.0, q_x_egr=100.0, r_egr=0.1, r_vgt=0.1)
+    run_closed_loop(params, traj.iloc[:100], FeedForwardOnly())  # compile / load caches
+    times = {"mpc": [], "ff_only": []}
+    for _ in range(args.repeats):
+        for name in times:
+            ctl = (RegionScheduledMPC("mpc_B", lpv, MPCConfig(), {1: w}) if name == "mpc"
+                   else FeedForwardOnly())
+            t0 = time.perf_counter()
+            df = run_closed_loop(params, traj, ctl)
+            times[name].append(time.perf_counter() - t0)
+            if name == "mpc":
+                fallbacks = int(df.fallback.sum())
+                step_ms = df.solve_time_ms.median()
+    sim_s = len(traj) * 0.02
+    mpc_s, ff_s = statistics.median(times["mpc"]), statistics.median(times["ff_only"])
+    print(f"600 s WHTC, plant + MPC: median {mpc_s:.2f} s wall -> {sim_s / mpc_s:.0f}x real time "
+          f"(target >= 30x); controller step median {step_ms:.3f} ms, {fallbacks} fallbacks")
+    print(f"baseline plant + feed-forward only: {ff_s:.2f} s -> {sim_s / ff_s:.0f}x real time")
+    print(json.dumps({"realtime_factor": sim_s / mpc_s, "wall_s": mpc_s,
+                      "baseline": "plant_with_feedforward_only",
+                      "baseline_realtime_factor": sim_s / ff_s,
+                      "controller_share_of_time": (mpc_s - ff_s) / mpc_s,
+                      "lpv": args.results or "in-process 3x3 study", "repeats": args.repeats}))
+
+
+if __name__ == "__main__":
+    main()
