@@ -48,7 +48,8 @@ class RobustnessSpec:
     def __post_init__(self):
         for g in GROUPS:
             if not 0.0 <= getattr(self, g) < 0.5:
-                raise InputError("config: robustness", g, "a fraction in [0, 0.5)", getattr(self, g))
+                raise InputError("config: robustness", g, "a fraction in [0, 0.5)",
+                                 getattr(self, g))
 
 
 def sample_draw(spec: RobustnessSpec, seed: int, sample: int) -> dict[str, float]:

@@ -72,8 +72,9 @@ def robustness_figure(samples: pd.DataFrame, cycle: str, png_path) -> None:
     """Distributions over the Monte Carlo samples of each controller's mean |error|."""
     names = list(dict.fromkeys(samples.controller))
     fig, ax = figure(1, 2, width_in=9.0, height_in=3.8)
-    for j, (col, label, scale) in enumerate((("mean_abs_err_p_im_bar", "mean $|e_{p_{im}}|$ [bar]", 1),
-                                            ("mean_abs_err_x_egr", "mean $|e_{x_{egr}}|$ [%]", 100))):
+    panels = (("mean_abs_err_p_im_bar", "mean $|e_{p_{im}}|$ [bar]", 1),
+              ("mean_abs_err_x_egr", "mean $|e_{x_{egr}}|$ [%]", 100))
+    for j, (col, label, scale) in enumerate(panels):
         a = ax[0, j]
         data = [samples.loc[samples.controller == n, col].to_numpy() * scale for n in names]
         box = a.boxplot(data, tick_labels=[LABELS.get(n, n) for n in names], patch_artist=True)
