@@ -16,6 +16,7 @@ include: "workflow/rules/ident.smk"
 include: "workflow/rules/tune.smk"
 include: "workflow/rules/closed_loop.smk"
 include: "workflow/rules/robustness.smk"
+include: "workflow/rules/report.smk"
 
 
 rule all:
@@ -39,3 +40,4 @@ rule all:
         expand(res("figures/solve_times_{cycle}.png"), cycle=CYCLES),
         expand(res("tables/robustness_{cycle}.csv"), cycle=config["robustness"]["cycles"]),
         expand(res("figures/robustness_{cycle}.png"), cycle=config["robustness"]["cycles"]),
+        res("report.html"),

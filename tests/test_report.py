@@ -270,3 +270,18 @@ def test_run_times_sum_per_stage(tmp_path):
 def test_run_times_without_logs(tmp_path):
     t = parse_run_times(tmp_path / "nothing")
     assert list(t.stage) == ["total"] and t.seconds.iloc[0] == 0.0
+
+
+def test_ecu_note_scales_the_measured_step_times():
+    import pandas as pd
+
+    from airpath.report.html import ecu_note
+
+    table = pd.DataFrame({"controller": ["mpc_A", "ff_only"], "solve_time_median_ms": [0.2, 0.0],
+                          "solve_time_p99_ms": [0.4, 0.0], "solve_time_max_ms": [1.0, 0.0],
+                          "qp_failures": [3, 0], "n_samples": [30000, 30000]})
+    note = ecu_note({"closed_loop_whtc": table}, period_ms=20.0)
+    # 0.2 ms x 10..50 = 2..10 ms = 10..50 % of 20 ms; p99 0.4 ms -> 20..100 %.
+    assert "median of 10-50 %" in note and "p99 of 20-100 %" in note
+    assert "ff_only" not in note and "3 QP fallbacks" in note
+    assert ecu_note({"closed_loop_whtc": table[table.controller == "ff_only"]}) == ""

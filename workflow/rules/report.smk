@@ -10,6 +10,7 @@ rule report:
         validation=expand(res("tables/model_validation_{cycle}.csv"), cycle=CYCLES),
         closed_loop=expand(res("tables/closed_loop_{cycle}.csv"), cycle=CYCLES),
         tip_in_out=res("tables/tip_in_out.csv"),
+        tuning=[res("tables/tuning_weights.csv"), res("tables/tuning_pi_gains.csv")],
         figures=[
             res("figures/step_thermal_comparison.png"),
             res("figures/setpoint_maps.png"),

@@ -51,7 +51,8 @@ rule tuning_weights:
     input:
         expand(res("tuning/pairs/{model}_{region}.parquet"), model=MODELS, region=REGION_IDS),
     output:
-        res("tuning/weights.parquet"),
+        table=res("tuning/weights.parquet"),
+        csv=res("tables/tuning_weights.csv"),
     log:
         res("logs/tuning/weights.log"),
     conda:
@@ -88,7 +89,8 @@ rule pi_gains:
     input:
         expand(res("tuning/pi/{region}.parquet"), region=REGION_IDS),
     output:
-        res("tuning/pi_gains.parquet"),
+        table=res("tuning/pi_gains.parquet"),
+        csv=res("tables/tuning_pi_gains.csv"),
     log:
         res("logs/tuning/pi_gains.log"),
     conda:

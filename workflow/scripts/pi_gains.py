@@ -3,7 +3,7 @@
 import pandas as pd
 
 from airpath.control.pi import GAIN_NAMES
-from airpath.io import read_parquet, write_parquet
+from airpath.io import read_parquet, write_csv, write_parquet
 from airpath.logs import run_logged
 
 
@@ -12,7 +12,8 @@ def main(log, smk):
                       ignore_index=True).sort_values("region")
     table["model"] = "pi"
     log.info("PI: spec met in %d of %d regions", int(table.spec_met.sum()), len(table))
-    write_parquet(table, smk.output[0])
+    write_parquet(table, smk.output.table)
+    write_csv(table, smk.output.csv)
 
 
 run_logged("pi_gains", snakemake.log[0], main, snakemake)

@@ -2,7 +2,7 @@
 
 import pandas as pd
 
-from airpath.io import read_parquet, write_parquet
+from airpath.io import read_parquet, write_csv, write_parquet
 from airpath.logs import run_logged
 
 
@@ -11,7 +11,8 @@ def main(log, smk):
                                         "r_vgt", "spec_met"]) for p in smk.input],
                       ignore_index=True).sort_values(["model", "region"])
     log.info("spec met in %d of %d (model, region) pairs", int(table.spec_met.sum()), len(table))
-    write_parquet(table, smk.output[0])
+    write_parquet(table, smk.output.table)
+    write_csv(table, smk.output.csv)
 
 
 run_logged("tuning_weights", snakemake.log[0], main, snakemake)

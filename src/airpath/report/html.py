@@ -214,6 +214,41 @@ def _config_text(config: Mapping) -> str:
         return json.dumps(config, default=str, indent=2)
 
 
+ECU_SLOWDOWN = (10.0, 50.0)  # an automotive ECU against this machine (issue's estimate)
+
+
+def ecu_note(tables: Mapping[str, pd.DataFrame], period_ms: float = 20.0) -> str:
+    """What the measured MPC step times imply for an automotive ECU, 10-50x slower than this
+    machine: the median and p99 step as a share of the control period, scaled."""
+    rows = []
+    for stem, df in tables.items():
+        if not stem.startswith("closed_loop_") or "solve_time_median_ms" not in df.columns:
+            continue
+        for r in df[df.controller.astype(str).str.startswith("mpc_")].itertuples():
+            lo, hi = ECU_SLOWDOWN
+            rows.append(
+                f"<li>{_esc(stem.removeprefix('closed_loop_').upper())} {_esc(r.controller)}: "
+                f"median {r.solve_time_median_ms:.3g} ms, p99 {r.solve_time_p99_ms:.3g} ms, max "
+                f"{r.solve_time_max_ms:.3g} ms here, i.e. a median of "
+                f"{100 * lo * r.solve_time_median_ms / period_ms:.0f}-"
+                f"{100 * hi * r.solve_time_median_ms / period_ms:.0f} % and a p99 of "
+                f"{100 * lo * r.solve_time_p99_ms / period_ms:.0f}-"
+                f"{100 * hi * r.solve_time_p99_ms / period_ms:.0f} % of the {period_ms:g} ms "
+                f"period on an ECU {lo:g}-{hi:g}x slower; {int(r.qp_failures)} QP fallbacks in "
+                f"{int(r.n_samples)} steps.</li>")
+    if not rows:
+        return ""
+    return ("<h3 id=ecu>Real-time evidence: what it implies for an automotive ECU</h3>"
+            "<p>Step times are the whole controller step (LPV interpolation, terminal DARE, QP "
+            "update and OSQP solve with polishing) measured in the closed loop on this machine, "
+            "with other jobs running in parallel, so the maxima include scheduling noise. An "
+            "ECU is 10 to 50 times slower; a share of the period above 100 % means the step does "
+            "not fit without a faster solver, a shorter horizon, or a lighter formulation (e.g. "
+            "fewer ADMM iterations with a move-blocked horizon). The iteration cap bounds the "
+            "worst case; a capped or failed solve falls back to the shifted previous plan.</p>"
+            f"<ul>{''.join(rows)}</ul>")
+
+
 def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame],
                   figures: Mapping[str, Path], config: Mapping, versions: Mapping[str, str],
                   run_times: pd.DataFrame, results_dir: str = "results",
@@ -246,6 +281,7 @@ def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame
         "the reference, in %. Response times are 90 % times (t90). The study's numbers are "
         "from its Tables I-III and Section V.</p>",
         findings_table(findings),
+        ecu_note(tables, float(config.get("numerics", {}).get("dt_control_s", 0.02)) * 1e3),
         "<h2 id=tables>Tables</h2>",
     ]
     if not tables:
