@@ -211,6 +211,18 @@ def dag(study) -> Dag:
     return summary(study)
 
 
+@pytest.fixture(scope="session")
+def run_snakemake(study):
+    """run_snakemake(*args) -> (returncode, stdout + stderr) of snakemake in the repository."""
+
+    def run(*args: str, timeout: float = 600) -> tuple[int, str]:
+        proc = subprocess.run([*snakemake_cmd(), *args], cwd=study.root, env=snakemake_env(),
+                              capture_output=True, text=True, timeout=timeout)
+        return proc.returncode, proc.stdout + proc.stderr
+
+    return run
+
+
 def pytest_generate_tests(metafunc):
     """Parametrize `cycle`, `controller`, `model`, `case` from the effective config."""
     wanted = {"cycle", "controller", "model", "case", "region"} & set(metafunc.fixturenames)

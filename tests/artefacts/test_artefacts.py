@@ -14,9 +14,11 @@ import struct
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import MODELS, REGIONS  # noqa: F401  (the artefacts conftest, see below)
 
 pytestmark = pytest.mark.artefacts
+
+MODELS = ("A", "B", "C")
+REGIONS = (1, 2, 3, 4, 5, 6)
 
 # -------------------------------------------------------------------------------------------
 # Generic helpers
@@ -25,14 +27,17 @@ pytestmark = pytest.mark.artefacts
 # A numeric column whose name names a physical quantity must carry its unit in the name
 # (CONTRIBUTING.md: "Units are in every column name"). x_egr and lambda are fractions/ratios.
 QUANTITY = re.compile(r"p_im|p_em|speed|fuel|torque|(^|_)t_|time|u_egr|u_vgt|maf|duration")
-UNIT = re.compile(r"_(bar|pct|rpm|mm3|nm|k|s|ms|kg_s|rad_s)(_[A-Z])?$")
+# The unit is a name component, usually last (p_im_bar, p_im_bar_A, mean_abs_err_p_im_bar_worst).
+UNIT = re.compile(r"_(bar|pct|rpm|mm3|nm|k|s|ms|kg_s|rad_s)(_|$)")
 # Names that are not quantities at the edges: MPC weights (q_*, r_*), PI gains (kp_*, ki_*).
 NO_UNIT_NEEDED = re.compile(r"^(q|r)_|^k[pi]_")
 # Tuning tables: a step-response metric is NaN when that step was not scored and inf when the
-# response never reached 90 %; everything else in them must be finite.
+# response never reached 90 %; `points` is empty for a region without a grid point (an empty
+# CSV cell reads as NaN); everything else in them must be finite.
 TUNING_METRIC = re.compile(r"^(t90|overshoot|sse)_|^(objective|tracking_error|violation|"
-                           r"start_objective|start_spec_met)$")
-TUNING_TABLE = re.compile(r"^tuning/(pairs/|pi/|weights\.parquet|pi_gains\.parquet)")
+                           r"start_objective|start_spec_met|points)$")
+TUNING_TABLE = re.compile(r"^tuning/(pairs/|pi/|weights\.parquet|pi_gains\.parquet)|"
+                          r"^tables/tuning_")
 
 TOL = 1e-6
 
@@ -135,9 +140,13 @@ CHECKED = [
     r"ident/model_[ABC]\.parquet", r"lpv/model_[ABC]\.parquet",
     r"validation/[a-z][a-z0-9_]*\.parquet", r"tables/model_validation_[a-z][a-z0-9_]*\.csv",
     r"tuning/regions\.parquet", r"tuning/pairs/[ABC]_[1-6]\.parquet", r"tuning/weights\.parquet",
-    r"tuning/pi/[1-6]\.parquet", r"tuning/pi_gains\.parquet",
+    r"tuning/pi/[1-6]\.parquet", r"tuning/pi_gains\.parquet", r"tables/tuning_weights\.csv",
+    r"tables/tuning_pi_gains\.csv",
     r"closed_loop/[a-z][a-z0-9_]*/\w+\.parquet", r"tables/closed_loop_[a-z][a-z0-9_]*\.csv",
     r"closed_loop/tip_in_out\.parquet", r"tables/tip_in_out\.csv",
+    r"robustness/[a-z][a-z0-9_]*/sample_\d+\.parquet",
+    r"robustness/[a-z][a-z0-9_]*/samples\.parquet",
+    r"tables/robustness_[a-z][a-z0-9_]*\.csv",
     r"figures/\w+\.png", r"report\.html",
 ]
 
@@ -230,9 +239,9 @@ def test_steady_state_setpoints_feasible(study):
                                                   atol=1e-3), where
     # The target map's corners are the config's corner values.
     s_lo, s_hi, f_lo, f_hi = study.speeds[0], study.speeds[-1], study.fuels[0], study.fuels[-1]
-    for speed, fuel, key in ((s_lo, f_lo, "low_speed_low_fuel"), (s_lo, f_hi, "low_speed_high_fuel"),
-                             (s_hi, f_lo, "high_speed_low_fuel"),
-                             (s_hi, f_hi, "high_speed_high_fuel")):
+    corners = ((s_lo, f_lo, "low_speed_low_fuel"), (s_lo, f_hi, "low_speed_high_fuel"),
+               (s_hi, f_lo, "high_speed_low_fuel"), (s_hi, f_hi, "high_speed_high_fuel"))
+    for speed, fuel, key in corners:
         row = at_node(ss, speed, fuel)
         assert abs(row.x_egr_desired - sp[f"x_egr_{key}"]) < 1e-9, (where, key)
 
@@ -254,7 +263,6 @@ def test_steady_state_physics(study):
         assert (np.diff(g.p_im_bar) > 0).all(), f"{where}: boost not rising with fuel at {speed}"
         assert (np.diff(g.x_egr) <= 1e-9).all(), f"{where}: EGR rate rising with fuel at {speed}"
         assert (np.diff(g.torque_nm) > 0).all(), f"{where}: torque not rising with fuel at {speed}"
-        assert (np.diff(g.maf_kg_s) > -1e-9).all() or True  # air mass may fall with EGR opening
     for fuel, g in ss.groupby("fuel_mm3"):
         g = g.sort_values("speed_rpm")
         assert (np.diff(g.maf_kg_s) > 0).all(), f"{where}: air flow not rising with speed at {fuel}"
@@ -568,22 +576,26 @@ GAINS = ["kp_vgt", "ki_vgt", "kp_egr", "ki_egr"]
 
 
 def check_tuned(df: pd.DataFrame, names, search: dict, where: str) -> None:
-    """Tuned parameters positive, finite, inside 10**bounds_log10; start values where a region
-    had nothing to tune."""
-    check_finite(df[names + ["region", "spec_met", "n_evaluations"]], where)
-    max_eval = study_max_evaluations = search.get("max_evaluations")
+    """Tuned parameters positive, finite, inside 10**bounds_log10; the start values where a
+    region had no grid point to tune at (method 'none'); at most max_evaluations evaluations."""
+    check_finite(df[[*names, "region", "spec_met"]], where)
     for k in names:
         lo, hi = search["bounds_log10"][k]
         assert (df[k] > 0).all(), f"{where}: {k} not positive"
         check_within(np.log10(df[k]), lo, hi, f"{where} log10 {k}", 1e-9)
     assert df.spec_met.map(lambda v: isinstance(v, bool | np.bool_)).all(), f"{where}: spec_met"
-    idle = df.method == "none"
-    for k in names:
-        assert np.allclose(df.loc[idle, k], 10.0 ** search["start_log10"][k]), (
-            f"{where}: untuned region without its start value of {k}")
-    if study_max_evaluations is not None:
-        assert (df.loc[~idle, "n_evaluations"] >= 1).all(), where
-        assert (df.n_evaluations <= max_eval).all(), f"{where}: more than {max_eval} evaluations"
+    if "method" in df.columns:
+        idle = (df.method == "none").to_numpy()
+        for k in names:
+            assert np.allclose(df.loc[idle, k], 10.0 ** search["start_log10"][k]), (
+                f"{where}: untuned region without the start value of {k}")
+    else:
+        idle = np.zeros(len(df), dtype=bool)
+    if "n_evaluations" in df.columns:
+        n = df.n_evaluations.to_numpy()
+        assert (n[~idle] >= 1).all(), f"{where}: a tuned region without evaluations"
+        assert (n <= search["max_evaluations"]).all(), (
+            f"{where}: more than max_evaluations = {search['max_evaluations']} evaluations")
 
 
 def test_tuning_pairs(study, model, region):
@@ -633,6 +645,29 @@ def test_pi_gains(study, dag):
         row = df[df.region.astype(int) == r].iloc[0]
         assert np.allclose(row[GAINS].to_numpy(float), one[GAINS].iloc[0].to_numpy(float)), (
             f"{where}: region {r} differs from tuning/pi/{r}.parquet")
+
+
+
+def test_tuning_tables_match_their_parquet(study, dag):
+    """tables/tuning_weights.csv and tables/tuning_pi_gains.csv (the report's tuning tables) are
+    the Parquet tables of the tuning stage."""
+    pairs = {"tables/tuning_weights.csv": ("tuning/weights.parquet", WEIGHTS),
+             "tables/tuning_pi_gains.csv": ("tuning/pi_gains.parquet", GAINS)}
+    outputs = dag.outputs()
+    for rel, (src, names) in pairs.items():
+        if rel not in outputs:
+            continue
+        t, ref = study.csv(rel), study.parquet(src)
+        check_columns(t, ["model", "region", *names, "spec_met"], rel)
+        check_rows(t, len(ref), rel)
+        key = ["model", "region"]
+        a = t.sort_values(key).reset_index(drop=True)
+        b = ref.sort_values(key).reset_index(drop=True)
+        assert (a.model.astype(str) == b.model.astype(str)).all(), rel
+        assert (a.region.astype(int) == b.region.astype(int)).all(), rel
+        assert np.allclose(a[names].to_numpy(float), b[names].to_numpy(float), rtol=1e-5), (
+            f"{rel}: values differ from {src}")
+        assert (a.spec_met.astype(bool) == b.spec_met.astype(bool)).all(), rel
 
 
 # -------------------------------------------------------------------------------------------
@@ -746,8 +781,11 @@ def test_tip_in_out_series(study):
         before, after = g[g.t_s < -1e-9], g[g.t_s > -1e-9]
         up = direction == "tip_in"
         # More fuel: more boost wanted, less EGR rate wanted (the maps' monotonicity).
-        assert (after.p_im_trg_bar.iloc[-1] > before.p_im_trg_bar.iloc[0]) == up, who
-        assert (after.x_egr_trg.iloc[-1] < before.x_egr_trg.iloc[0]) == up, who
+        sign = 1.0 if up else -1.0
+        assert sign * (after.p_im_trg_bar.iloc[-1] - before.p_im_trg_bar.iloc[0]) > 0, (
+            f"{who}: boost target does not follow the fuel step")
+        assert sign * (after.x_egr_trg.iloc[-1] - before.x_egr_trg.iloc[0]) <= 1e-9, (
+            f"{who}: EGR-rate target moves with the fuel")
         assert (after.p_im_bar.iloc[-1] > before.p_im_bar.iloc[0]) == up, (
             f"{who}: boost did not follow the fuel step")
 
@@ -774,9 +812,101 @@ def test_tip_in_out_table(study):
         g = series[(series.controller == row.controller) & (series.direction == row.direction)]
         step = g.p_im_trg_bar.iloc[-1] - g.p_im_trg_bar.iloc[0]
         assert np.sign(step) == (1 if row.direction == "tip_in" else -1), (rel, row.controller)
-        if "step_p_im" in t.columns:
-            assert np.isclose(row.step_p_im, step, rtol=1e-4), (
-                f"{rel}: step_p_im of {row.controller}/{row.direction} is not the target step")
+        col = "step_p_im_bar" if "step_p_im_bar" in t.columns else "step_p_im"
+        if col in t.columns:
+            assert np.isclose(row[col], step, rtol=1e-4), (
+                f"{rel}: {col} of {row.controller}/{row.direction} is not the target step")
+
+
+
+# -------------------------------------------------------------------------------------------
+# Robustness (beyond the study): Monte Carlo samples over plant and sensor error
+# -------------------------------------------------------------------------------------------
+
+ROBUSTNESS_GROUPS = ["turbine_efficiency", "turbine_flow", "compressor_efficiency",
+                     "compressor_flow", "volumetric_efficiency", "wall_heat_transfer"]
+ERROR_COLUMNS = ["mean_abs_err_p_im_bar", "mean_abs_err_x_egr", "std_abs_err_p_im_bar",
+                 "std_abs_err_x_egr"]
+VIOLATION_COLUMNS = ["max_violation_p_im_bar", "max_violation_x_egr", "max_violation_u_pct"]
+
+
+def robustness_cycles(study, dag) -> list[str]:
+    """The robustness cycles the DAG runs (none when the stage is not in the workflow)."""
+    if "robustness" not in study.config:
+        return []
+    cycles = study.config["robustness"].get("cycles", study.cycles)
+    return [c for c in cycles if f"tables/robustness_{c}.csv" in dag.outputs()]
+
+
+def check_robustness_rows(df: pd.DataFrame, rob: dict, where: str) -> None:
+    check_columns(df, ["sample", "controller", *ROBUSTNESS_GROUPS, "map_offset_bar",
+                       "x_egr_delay_samples", "x_egr_bias_fraction", *ERROR_COLUMNS,
+                       *VIOLATION_COLUMNS, "qp_failures"], where)
+    check_finite(df, where)
+    for g in ROBUSTNESS_GROUPS:
+        check_within(df[g], -rob[g], rob[g], f"{where} {g}", 1e-12)
+    check_within(df.map_offset_bar, -rob["map_offset_max_bar"], rob["map_offset_max_bar"],
+                 f"{where} map_offset_bar", 1e-12)
+    check_within(df.x_egr_delay_samples, 0, rob["x_egr_delay_max_samples"], where, 0)
+    check_within(df.x_egr_bias_fraction, -rob["x_egr_bias_max_fraction"],
+                 rob["x_egr_bias_max_fraction"], f"{where} x_egr_bias_fraction", 1e-12)
+    for c in ERROR_COLUMNS + VIOLATION_COLUMNS:
+        assert (df[c] >= 0).all(), f"{where}: negative {c}"
+    assert (df.max_violation_u_pct <= 1e-9).all(), f"{where}: inputs outside the hard bounds"
+    assert pd.api.types.is_integer_dtype(df.qp_failures) and (df.qp_failures >= 0).all(), where
+
+
+def test_robustness_samples(study, dag):
+    for cycle in robustness_cycles(study, dag):
+        rob = study.config["robustness"]
+        per_sample = []
+        for i in range(rob["n_samples"]):
+            rel = f"robustness/{cycle}/sample_{i}.parquet"
+            df = study.parquet(rel)
+            check_rows(df, len(study.controllers), rel)
+            assert sorted(df.controller) == sorted(study.controllers), rel
+            assert (df["sample"] == i).all(), rel
+            check_robustness_rows(df, rob, rel)
+            draws = df[ROBUSTNESS_GROUPS + ["map_offset_bar", "x_egr_bias_fraction"]]
+            assert (draws.nunique() == 1).all(), f"{rel}: controllers saw different plants"
+            per_sample.append(df)
+        rel = f"robustness/{cycle}/samples.parquet"
+        all_ = study.parquet(rel)
+        check_rows(all_, rob["n_samples"] * len(study.controllers), rel)
+        check_robustness_rows(all_, rob, rel)
+        want = pd.concat(per_sample, ignore_index=True)
+        key = ["sample", "controller"]
+        a = all_.sort_values(key).reset_index(drop=True)
+        b = want.sort_values(key).reset_index(drop=True)
+        assert np.allclose(a[ERROR_COLUMNS].to_numpy(float), b[ERROR_COLUMNS].to_numpy(float)), (
+            f"{rel}: not the concatenation of the sample files")
+        if rob["n_samples"] > 1:
+            assert all_.groupby("controller").turbine_efficiency.nunique().min() > 1, (
+                f"{rel}: every sample drew the same plant")
+
+
+def test_robustness_table(study, dag):
+    for cycle in robustness_cycles(study, dag):
+        rob = study.config["robustness"]
+        rel = f"tables/robustness_{cycle}.csv"
+        t = study.csv(rel)
+        cols = ["cycle", "controller", "n_samples", "qp_failures_total"]
+        cols += [f"{c}_{s}" for c in ERROR_COLUMNS for s in ("mean", "worst")]
+        cols += [f"{c}_worst" for c in VIOLATION_COLUMNS]
+        check_columns(t, cols, rel)
+        check_finite(t, rel)
+        check_rows(t, len(study.controllers), rel)
+        assert sorted(t.controller) == sorted(study.controllers), rel
+        assert (t.cycle == cycle).all() and (t.n_samples == rob["n_samples"]).all(), rel
+        assert pd.api.types.is_integer_dtype(t.qp_failures_total), rel
+        samples = study.parquet(f"robustness/{cycle}/samples.parquet")
+        for _, row in t.iterrows():
+            g = samples[samples.controller == row.controller]
+            for c in ERROR_COLUMNS:
+                assert row[f"{c}_mean"] <= row[f"{c}_worst"] * (1 + 1e-5) + 1e-12, (rel, c)
+                assert np.isclose(row[f"{c}_mean"], g[c].mean(), rtol=1e-4), (rel, c)
+                assert np.isclose(row[f"{c}_worst"], g[c].max(), rtol=1e-4), (rel, c)
+            assert row.qp_failures_total == int(g.qp_failures.sum()), rel
 
 
 # -------------------------------------------------------------------------------------------

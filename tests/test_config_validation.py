@@ -1,0 +1,271 @@
+"""Config validation: the shipped configs pass the JSON schema and airpath.config.check_config
+(what the Snakefile runs before any job), bad configs fail with a message naming the field, and
+Snakemake itself stops on a bad config before building the DAG. Also the workflow profiles
+(workflow/profiles/*/config.yaml) against the rules they name."""
+
+from __future__ import annotations
+
+import copy
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+
+from airpath.config import check_config
+from airpath.errors import InputError
+
+ROOT = Path(__file__).resolve().parents[1]
+SCHEMA = yaml.safe_load((ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text())
+FULL = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+CI = yaml.safe_load((ROOT / "config" / "ci.yaml").read_text())
+PROFILES = ROOT / "workflow" / "profiles"
+
+
+def merged(base: dict, overwrite: dict) -> dict:
+    """Snakemake's merge of a --configfile over the Snakefile's configfile."""
+    from snakemake.utils import update_config
+
+    out = copy.deepcopy(base)
+    update_config(out, copy.deepcopy(overwrite))
+    return out
+
+
+def schema_errors(config: dict) -> list[str]:
+    """'dotted.path: message' of every schema violation (the validator Snakemake uses)."""
+    validator = jsonschema.Draft202012Validator(SCHEMA)
+    out = []
+    for e in sorted(validator.iter_errors(config), key=lambda e: list(map(str, e.path))):
+        path = ".".join(str(p) for p in e.absolute_path) or "<top>"
+        out.append(f"{path}: {e.message}")
+    return out
+
+
+def validation_error(config: dict) -> str | None:
+    """The Snakefile's checks in order: schema, then check_config; the first message or None."""
+    errors = schema_errors(config)
+    if errors:
+        return "\n".join(errors)
+    try:
+        check_config(config, source="test.yaml", base_dir=ROOT)
+    except InputError as exc:
+        return str(exc)
+    return None
+
+
+def bad(change: dict, base: dict = FULL) -> dict:
+    return merged(base, change)
+
+
+def test_schema_is_a_valid_draft_2020_12_schema():
+    jsonschema.Draft202012Validator.check_schema(SCHEMA)
+
+
+@pytest.mark.parametrize("name,config", [("config.yaml", FULL),
+                                         ("config.yaml + ci.yaml", merged(FULL, CI))])
+def test_shipped_configs_pass(name, config):
+    assert schema_errors(config) == [], name
+    check_config(config, source=name, base_dir=ROOT)
+
+
+def test_ci_config_is_the_small_study():
+    ci = merged(FULL, CI)
+    assert ci["results_dir"] != FULL["results_dir"]
+    assert len(ci["grid"]["speed_rpm"]) * len(ci["grid"]["fuel_mm3"]) < (
+        len(FULL["grid"]["speed_rpm"]) * len(FULL["grid"]["fuel_mm3"]))
+
+
+# (id, change merged over config.yaml, text the message must contain)
+BAD = [
+    ("unknown top-level key", {"resuls_dir": "x"}, "resuls_dir"),
+    ("unknown nested key", {"mpc": {"horizn": 40}}, "horizn"),
+    ("unknown deeply nested key", {"tuning": {"search": {"start_log10": {"q_pim": 1.0}}}},
+     "q_pim"),
+    ("wrong type: string horizon", {"mpc": {"horizon": "fifty"}}, "mpc.horizon"),
+    ("wrong type: float horizon", {"mpc": {"horizon": 50.5}}, "mpc.horizon"),
+    ("wrong type: grid not a list", {"grid": {"speed_rpm": 800}}, "grid.speed_rpm"),
+    ("negative horizon", {"mpc": {"horizon": -5}}, "mpc.horizon"),
+    ("missing required key", {"engine": {"n_cyl": None}}, "engine: 'n_cyl'"),
+    ("non-increasing speed grid", {"grid": {"speed_rpm": [800, 1600, 1600, 2400]}},
+     "grid.speed_rpm"),
+    ("decreasing fuel grid", {"grid": {"fuel_mm3": [10, 50, 40, 90]}}, "grid.fuel_mm3"),
+    ("x_min >= x_max", {"mpc": {"x_min": [4.0, 0.0]}}, "mpc.x_min[0]"),
+    ("x_min == x_max (x_egr)", {"mpc": {"x_min": [0.9, 0.5]}}, "mpc.x_min[1]"),
+    ("u_min >= u_max", {"mpc": {"u_min": [100.0, 0.0]}}, "mpc.u_min[0]"),
+    ("start weight above its bounds", {"tuning": {"search": {"start_log10": {"q_p_im": 5.0}}}},
+     "tuning.search.start_log10.q_p_im"),
+    ("start weight below its bounds", {"tuning": {"search": {"start_log10": {"r_vgt": -4.5}}}},
+     "tuning.search.start_log10.r_vgt"),
+    ("idle speed below the grid", {"engine": {"idle_speed_rpm": 700}}, "engine.idle_speed_rpm"),
+    ("idle speed at the grid's top", {"engine": {"idle_speed_rpm": 1400},
+                                      "grid": {"speed_rpm": [800, 1400]}},
+     "engine.idle_speed_rpm"),
+    ("dt of the MPC not the control period", {"mpc": {"dt_s": 0.01}}, "mpc.dt_s"),
+    ("window end before start", {"closed_loop": {"window_s": [600, 0]}}, "closed_loop.window_s"),
+    ("unknown controller", {"closed_loop": {"controllers": ["mpc_A", "lqr"]}},
+     "closed_loop.controllers"),
+    ("ident point off the grid", {"figures": {"ident_point": {"speed_rpm": 1900,
+                                                              "fuel_mm3": 60}}},
+     "figures.ident_point"),
+    ("missing cycle file", {"cycles": {"whtc": {"file": "resources/cycles/nope.csv"}}},
+     "cycles.whtc.file"),
+]
+
+
+def _apply(change: dict) -> dict:
+    cfg = bad(change)
+
+    def drop(target, ch):
+        for k, v in ch.items():
+            if v is None:
+                target.pop(k, None)
+            elif isinstance(v, dict) and isinstance(target.get(k), dict):
+                drop(target[k], v)
+
+    drop(cfg, change)
+    return cfg
+
+
+@pytest.mark.parametrize("change,field", [pytest.param(c, f, id=i) for i, c, f in BAD])
+def test_bad_config_fails_naming_the_field(change, field):
+    msg = validation_error(_apply(change))
+    assert msg is not None, f"accepted: {change}"
+    assert field in msg, f"message does not name {field!r}:\n{msg}"
+
+
+def test_bad_value_in_small_config_is_caught_too():
+    cfg = merged(merged(FULL, CI), {"grid": {"speed_rpm": [800, 2400, 1600]}})
+    msg = validation_error(cfg)
+    assert msg is not None and "grid.speed_rpm[2]" in msg, msg
+
+
+# --- end to end: Snakemake stops before building the DAG -------------------------------------
+
+
+def snakemake(*args: str) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).parent / "snakemake"
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "snakemake"]
+    env = {k: v for k, v in os.environ.items() if k != "SNAKEMAKE_PROFILE"}
+    return subprocess.run([*cmd, *args], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.mark.parametrize("change,field", [
+    pytest.param({"mpc": {"horizon": -5}}, "horizon", id="schema: negative horizon"),
+    pytest.param({"tuning": {"search": {"start_log10": {"q_p_im": 9.0}}}},
+                 "tuning.search.start_log10.q_p_im", id="check_config: start weight"),
+])
+def test_snakemake_stops_on_a_bad_config_before_any_job(tmp_path, change, field):
+    f = tmp_path / "bad.yaml"
+    f.write_text(yaml.safe_dump(change))
+    proc = snakemake("-n", "--cores", "1", "--workflow-profile", "none", "--configfile", str(f))
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0, out[-2000:]
+    assert field in out, out[-2000:]
+    assert "Building DAG of jobs" not in out and "Job stats" not in out, out[-2000:]
+
+
+# --- workflow profiles ----------------------------------------------------------------------
+
+
+def rule_declarations() -> dict[str, dict]:
+    """{rule: {'threads': int, 'mem_mb': int, 'runtime': int}} as the .smk files declare them
+    (missing keys: not declared)."""
+    rules: dict[str, dict] = {}
+    text = "\n".join(p.read_text() for p in sorted((ROOT / "workflow" / "rules").glob("*.smk")))
+    text += "\n" + (ROOT / "Snakefile").read_text()
+    for m in re.finditer(r"^rule (\w+):\n((?:[ \t]+.*\n|\n)*)", text, re.MULTILINE):
+        body, decl = m[2], {}
+        t = re.search(r"^\s+threads:\s*(\d+)", body, re.MULTILINE)
+        if t:
+            decl["threads"] = int(t[1])
+        r = re.search(r"^\s+resources:\n((?:\s{8,}.*\n)+)", body, re.MULTILINE)
+        if r:
+            for k, v in re.findall(r"(\w+)\s*=\s*(\d+)", r[1]):
+                decl[k] = int(v)
+        rules[m[1]] = decl
+    return rules
+
+
+def profile(name: str) -> dict:
+    path = PROFILES / name / "config.yaml"
+    assert path.is_file(), f"no profile {path}"
+    cfg = yaml.safe_load(path.read_text())
+    assert isinstance(cfg, dict), path
+    return cfg
+
+
+def test_rule_parser_sees_the_rules():
+    rules = rule_declarations()
+    assert {"excitation", "identify", "tune_pair", "closed_loop", "all"} <= set(rules)
+    assert rules["excitation"]["threads"] >= 1 and rules["excitation"]["mem_mb"] > 0
+
+
+def test_default_profile():
+    cfg = profile("default")
+    assert cfg["cores"] == 2
+    assert cfg["rerun-incomplete"] is True
+    assert cfg["printshellcmds"] is False
+    assert cfg["keep-going"] is False
+    assert isinstance(cfg["latency-wait"], int) and cfg["latency-wait"] >= 0
+    rules = rule_declarations()
+    default = cfg["default-resources"]
+    # The defaults cover the rules that declare nothing (figures, tables): no more than the
+    # smallest declared job, so a local run is never throttled by an undeclared job.
+    declared = [d for d in rules.values() if "mem_mb" in d]
+    assert 0 < default["mem_mb"] <= min(d["mem_mb"] for d in declared)
+    assert 0 < default["runtime"] <= min(d["runtime"] for d in declared)
+    check_set_entries(cfg, rules)
+
+
+def check_set_entries(cfg: dict, rules: dict) -> None:
+    """set-resources / set-threads name existing rules and never ask for less than the rule
+    declares."""
+    for rule, res in (cfg.get("set-resources") or {}).items():
+        assert rule in rules, f"set-resources names no rule: {rule}"
+        for k in ("mem_mb", "runtime"):
+            if k in res and k in rules[rule]:
+                assert res[k] >= rules[rule][k], f"{rule}.{k} {res[k]} < declared {rules[rule][k]}"
+    for rule, n in (cfg.get("set-threads") or {}).items():
+        assert rule in rules, f"set-threads names no rule: {rule}"
+        assert isinstance(n, int) and n >= rules[rule].get("threads", 1), (rule, n)
+
+
+def test_slurm_profile():
+    cfg = profile("slurm")
+    assert cfg["executor"] == "slurm"
+    assert isinstance(cfg["jobs"], int) and cfg["jobs"] > 0
+    default = cfg["default-resources"]
+    for k in ("slurm_partition", "slurm_account", "mem_mb", "runtime"):
+        assert k in default, f"default-resources lacks {k}"
+    rules = rule_declarations()
+    check_set_entries(cfg, rules)
+    # The many small per-point / per-region / per-controller jobs are sized explicitly.
+    per_job = {"excitation", "identify", "tune_pair", "closed_loop"} & set(rules)
+    assert per_job <= set(cfg["set-resources"]), sorted(per_job - set(cfg["set-resources"]))
+    assert {"excitation", "steady_state"} & set(rules) <= set(cfg["set-threads"])
+
+
+def test_profiles_readme_names_both_and_the_plugin():
+    text = (PROFILES / "README.md").read_text()
+    for needed in ("--profile workflow/profiles/default", "--profile workflow/profiles/slurm",
+                   "snakemake-executor-plugin-slurm", "airpath[slurm]"):
+        assert needed in text, f"workflow/profiles/README.md does not mention {needed}"
+
+
+def test_default_profile_dry_run_plans_the_study():
+    proc = snakemake("-n", "--profile", "workflow/profiles/default", "--workflow-profile", "none",
+                     "--configfile", "config/ci.yaml", "--forceall")
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    assert "Using profile workflow/profiles/default" in out, out[:2000]
+    assert "Job stats:" in out
+    # A rule without declared resources gets the profile's defaults.
+    m = re.search(r"rule figure_regions:\n(?:    .*\n)*?    resources: (.*)\n", out)
+    assert m, "no figure_regions job in the dry run"
+    default = profile("default")["default-resources"]
+    assert f"mem_mb={default['mem_mb']}" in m[1] and f"runtime={default['runtime']}" in m[1], m[1]
