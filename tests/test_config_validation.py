@@ -250,6 +250,17 @@ def test_slurm_profile():
     assert {"excitation", "steady_state"} & set(rules) <= set(cfg["set-threads"])
 
 
+@pytest.mark.parametrize("name", ["default", "slurm"])
+def test_profile_keys_are_snakemake_options(name):
+    """Every key is a long option of this Snakemake (executor-plugin options, `slurm-*`, would
+    need the plugin; the profiles use none)."""
+    from snakemake.cli import get_argument_parser
+
+    options = set(get_argument_parser()._option_string_actions)
+    unknown = [k for k in profile(name) if f"--{k}" not in options]
+    assert not unknown, f"workflow/profiles/{name}/config.yaml: unknown options {unknown}"
+
+
 def test_profiles_readme_names_both_and_the_plugin():
     text = (PROFILES / "README.md").read_text()
     for needed in ("--profile workflow/profiles/default", "--profile workflow/profiles/slurm",

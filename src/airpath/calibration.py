@@ -127,6 +127,20 @@ def result_row(model: str, region: int, result: TuningResult,
     return row
 
 
+def empty_region_row(model: str, region: int, start: dict[str, float]) -> dict:
+    """The weights.parquet row of a region without any grid point: the start values, NaN
+    metrics, not tuned (same columns and types as result_row)."""
+    row = {"model": model, "region": int(region), **start}
+    for o in OUTPUT_NAMES:
+        for case in CASES:
+            for key in (f"t90_{o}_{case}_s", f"overshoot_{o}_{case}_pct", f"sse_{o}_{case}_pct"):
+                row[key] = np.nan
+    row.update(spec_met=False, objective=np.nan, tracking_error=np.nan, violation=np.nan,
+               start_objective=np.nan, start_spec_met=False, n_evaluations=0, method="none",
+               points="none")
+    return row
+
+
 def tune_region(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],
                 make_controller: Callable[[dict[str, float]], Controller], tuning_cfg: dict,
                 start_log10: dict[str, float], bounds_log10: dict[str, tuple[float, float]],

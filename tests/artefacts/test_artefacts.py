@@ -38,6 +38,10 @@ TUNING_METRIC = re.compile(r"^(t90|overshoot|sse)_|^(objective|tracking_error|vi
                            r"start_objective|start_spec_met|points)$")
 TUNING_TABLE = re.compile(r"^tuning/(pairs/|pi/|weights\.parquet|pi_gains\.parquet)|"
                           r"^tables/tuning_")
+# Tip-in/out table: a response time is inf when the output did not reach 90 % of its step
+# within t_after_s (never NaN).
+TIP_TABLE = "tables/tip_in_out.csv"
+NOT_REACHED = re.compile(r"^response_time_")
 
 TOL = 1e-6
 
@@ -51,8 +55,9 @@ def check_rows(df: pd.DataFrame, n: int, where: str) -> None:
     assert len(df) == n, f"{where}: {len(df)} rows, expected {n}"
 
 
-def bad_values(df: pd.DataFrame, allow=None) -> dict[str, int]:
-    """Columns with NaN/None (any dtype) or inf (numeric), with their counts."""
+def bad_values(df: pd.DataFrame, allow=None, allow_inf=None) -> dict[str, int]:
+    """Columns with NaN/None (any dtype) or inf (numeric), with their counts; columns matching
+    `allow` may hold both, columns matching `allow_inf` may hold inf."""
     out = {}
     for c in df.columns:
         if allow is not None and allow.search(c):
@@ -60,14 +65,15 @@ def bad_values(df: pd.DataFrame, allow=None) -> dict[str, int]:
         s = df[c]
         n = int(s.isna().sum())
         if pd.api.types.is_numeric_dtype(s) and not pd.api.types.is_bool_dtype(s):
-            n += int(np.isinf(s.to_numpy(dtype=float, na_value=np.nan)).sum())
+            if allow_inf is None or not allow_inf.search(c):
+                n += int(np.isinf(s.to_numpy(dtype=float, na_value=np.nan)).sum())
         if n:
             out[c] = n
     return out
 
 
-def check_finite(df: pd.DataFrame, where: str, allow=None) -> None:
-    bad = bad_values(df, allow)
+def check_finite(df: pd.DataFrame, where: str, allow=None, allow_inf=None) -> None:
+    bad = bad_values(df, allow, allow_inf)
     assert not bad, f"{where}: NaN/inf in columns {bad}"
 
 
@@ -147,7 +153,7 @@ CHECKED = [
     r"robustness/[a-z][a-z0-9_]*/sample_\d+\.parquet",
     r"robustness/[a-z][a-z0-9_]*/samples\.parquet",
     r"tables/robustness_[a-z][a-z0-9_]*\.csv",
-    r"figures/\w+\.png", r"report\.html",
+    r"figures/\w+\.png", r"figures/\w+\.pdf", r"report\.html",
 ]
 
 
@@ -189,7 +195,8 @@ def test_no_nan_in_any_table(study, dag):
     bad = {}
     for rel in dag_tables(study, dag):
         allow = TUNING_METRIC if TUNING_TABLE.match(rel) else None
-        cols = bad_values(read_any(study.require(rel)), allow)
+        allow_inf = NOT_REACHED if rel == TIP_TABLE else None
+        cols = bad_values(read_any(study.require(rel)), allow, allow_inf)
         if cols:
             bad[rel] = cols
     assert not bad, f"NaN/inf (table: {{column: count}}): {bad}"
@@ -800,12 +807,14 @@ def test_tip_in_out_table(study):
     t = study.csv(rel)
     tip = study.config["closed_loop"]["tip_in_out"]
     check_columns(t, TIP_TABLE_COLUMNS, rel)
-    check_finite(t, rel)
+    check_finite(t, rel, allow_inf=NOT_REACHED)
     check_rows(t, len(TIP_MPCS) * len(DIRECTIONS), rel)
     got = set(zip(t.controller, t.direction, strict=True))
     assert got == {(c, d) for c in TIP_MPCS for d in DIRECTIONS}, f"{rel}: {sorted(got)}"
     for o in ("p_im", "x_egr"):
-        check_within(t[f"response_time_{o}_s"], 0.0, tip["t_after_s"], f"{rel} response_time_{o}")
+        rt = t[f"response_time_{o}_s"]
+        rt = rt[np.isfinite(rt)]
+        check_within(rt, 0.0, tip["t_after_s"], f"{rel} response_time_{o}")
         assert (t[f"overshoot_{o}_pct"] >= 0).all(), f"{rel}: negative overshoot_{o}_pct"
     series = study.parquet("closed_loop/tip_in_out.parquet")
     for _, row in t.iterrows():

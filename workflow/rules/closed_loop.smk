@@ -16,7 +16,7 @@ rule closed_loop:
     params:
         engine=config["engine"],
         numerics=config["numerics"],
-        mpc=config["mpc"],
+        mpc=controller_params,
         window_s=config["closed_loop"]["window_s"],
     resources:
         mem_mb=1500,
@@ -72,7 +72,8 @@ rule figure_closed_loop:
     input:
         expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
     output:
-        res("figures/closed_loop_{cycle}.png"),
+        png=res("figures/closed_loop_{cycle}.png"),
+        pdf=res("figures/closed_loop_{cycle}.pdf"),
     log:
         res("logs/figures/closed_loop_{cycle}.log"),
     conda:
@@ -85,7 +86,8 @@ rule figure_tip_in_out:
     input:
         res("closed_loop/tip_in_out.parquet"),
     output:
-        res("figures/tip_in_out.png"),
+        png=res("figures/tip_in_out.png"),
+        pdf=res("figures/tip_in_out.pdf"),
     log:
         res("logs/figures/tip_in_out.log"),
     conda:

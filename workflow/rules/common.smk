@@ -7,7 +7,8 @@ from airpath.config import check_config
 for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-check_config(config, source=", ".join(map(str, workflow.overwrite_configfiles)) or "config")
+# The message names every config file merged into this run (defaults first, overrides after).
+check_config(config, source=" + ".join(map(str, workflow.configfiles)) or "config")
 
 CYCLES = sorted(config["cycles"])
 RESULTS = config["results_dir"]
@@ -44,3 +45,24 @@ def all_controller_inputs(wc):
         elif name == "pi":
             out["pi_gains"] = res("tuning/pi_gains.parquet")
     return out
+
+
+def controller_params(wc):
+    """The config a controller is built from: MPC settings for the MPCs, the input bounds for the
+    PI, nothing for feed-forward only (so an MPC change does not rerun the others)."""
+    if wc.controller.startswith("mpc_"):
+        return config["mpc"]
+    if wc.controller == "pi":
+        return {"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]}
+    return {}
+
+
+def tuning_params(family):
+    """The tuning config one controller family uses: the MPC weights' start and bounds or the
+    PI gains', not both (the search method, budget and seed serve both)."""
+    tun = {k: v for k, v in config["tuning"].items() if k not in ("pi", "example_point")}
+    if family == "pi":
+        tun["search"] = {k: v for k, v in tun["search"].items()
+                         if k not in ("start_log10", "bounds_log10")}
+        tun["pi"] = config["tuning"]["pi"]
+    return tun

@@ -95,7 +95,8 @@ rule figure_ident_point:
         case_II=res("excitation/case_II.parquet"),
         models=[res("ident/model_A.parquet"), res("ident/model_C.parquet")],
     output:
-        res("figures/ident_validation_point.png"),
+        png=res("figures/ident_validation_point.png"),
+        pdf=res("figures/ident_validation_point.pdf"),
     params:
         point=config["figures"]["ident_point"],
     log:
@@ -110,7 +111,8 @@ rule figure_validation:
     input:
         res("validation/{cycle}.parquet"),
     output:
-        res("figures/model_validation_{cycle}.png"),
+        png=res("figures/model_validation_{cycle}.png"),
+        pdf=res("figures/model_validation_{cycle}.pdf"),
     log:
         res("logs/figures/model_validation_{cycle}.log"),
     conda:

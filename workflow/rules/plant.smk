@@ -69,7 +69,8 @@ rule figure_step_comparison:
     input:
         res("plant/step_thermal_comparison.parquet"),
     output:
-        res("figures/step_thermal_comparison.png"),
+        png=res("figures/step_thermal_comparison.png"),
+        pdf=res("figures/step_thermal_comparison.pdf"),
     params:
         step=config["step_comparison"],
     log:
@@ -84,7 +85,8 @@ rule figure_setpoint_maps:
     input:
         res("plant/steady_state.parquet"),
     output:
-        res("figures/setpoint_maps.png"),
+        png=res("figures/setpoint_maps.png"),
+        pdf=res("figures/setpoint_maps.pdf"),
     log:
         res("logs/figures/setpoint_maps.log"),
     conda:

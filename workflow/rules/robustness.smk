@@ -51,7 +51,8 @@ rule figure_robustness:
     input:
         res("robustness/{cycle}/samples.parquet"),
     output:
-        res("figures/robustness_{cycle}.png"),
+        png=res("figures/robustness_{cycle}.png"),
+        pdf=res("figures/robustness_{cycle}.pdf"),
     log:
         res("logs/figures/robustness_{cycle}.log"),
     conda:
@@ -64,7 +65,8 @@ rule figure_solve_times:
     input:
         expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
     output:
-        res("figures/solve_times_{cycle}.png"),
+        png=res("figures/solve_times_{cycle}.png"),
+        pdf=res("figures/solve_times_{cycle}.pdf"),
     params:
         dt_s=config["numerics"]["dt_control_s"],
     log:

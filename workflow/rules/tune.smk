@@ -35,7 +35,7 @@ rule tune_pair:
         engine=config["engine"],
         numerics=config["numerics"],
         mpc=config["mpc"],
-        tuning=config["tuning"],
+        tuning=tuning_params("mpc"),
     resources:
         mem_mb=1500,
         runtime=30,
@@ -72,8 +72,8 @@ rule tune_pi:
         family="pi",
         engine=config["engine"],
         numerics=config["numerics"],
-        mpc=config["mpc"],
-        tuning=config["tuning"],
+        mpc={"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]},
+        tuning=tuning_params("pi"),
     resources:
         mem_mb=1000,
         runtime=20,
@@ -103,7 +103,8 @@ rule figure_regions:
     input:
         res("tuning/regions.parquet"),
     output:
-        res("figures/tuning_regions.png"),
+        png=res("figures/tuning_regions.png"),
+        pdf=res("figures/tuning_regions.pdf"),
     log:
         res("logs/figures/tuning_regions.log"),
     conda:
@@ -120,7 +121,8 @@ rule figure_tuning_example:
         weights=res("tuning/weights.parquet"),
         lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
     output:
-        res("figures/tuning_example.png"),
+        png=res("figures/tuning_example.png"),
+        pdf=res("figures/tuning_example.pdf"),
     params:
         engine=config["engine"],
         numerics=config["numerics"],

@@ -3,7 +3,7 @@
 import numba
 import pandas as pd
 
-from airpath.calibration import result_row, tune_region
+from airpath.calibration import empty_region_row, result_row, tune_region
 from airpath.control.factory import region_table
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.control.pi import GainScheduledPI, PIGains
@@ -43,8 +43,7 @@ def main(log, smk):
     model = family.removeprefix("mpc_")
     if not points:
         log.info("region %d has no grid point: nothing to tune, start values kept", region)
-        row = {"model": model, "region": region, **{k: 10.0 ** v for k, v in start.items()},
-               "spec_met": False, "n_evaluations": 0, "points": "", "method": "none"}
+        row = empty_region_row(model, region, {k: 10.0 ** v for k, v in start.items()})
         write_parquet(pd.DataFrame([row]), smk.output[0])
         return
     log.info("%s, region %d, points %s", family, region,

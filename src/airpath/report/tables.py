@@ -66,7 +66,7 @@ def tip_in_out_table(metrics: dict[tuple[str, str], dict]) -> pd.DataFrame:
             row[f"response_time_{o}_s"] = m[o].t90_s
             row[f"overshoot_{o}_pct"] = m[o].overshoot_pct
             row[f"steady_state_error_{o}_pct"] = m[o].steady_state_error_pct
-            row[f"step_{o}"] = m[o].step_size
+            row["step_p_im_bar" if o == "p_im" else "step_x_egr"] = m[o].step_size
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -1,8 +1,8 @@
 # A SLURM cluster through the Snakemake executor plugin:
-#   pip install -e ".[slurm]"        # = snakemake-executor-plugin-slurm
+#   pip install -e ".[slurm]"        # airpath[slurm] = snakemake-executor-plugin-slurm
 #   snakemake --profile workflow/profiles/slurm
-# Replace the <...> placeholders (or pass --default-resources slurm_account=... on the command
-# line). Run from a login node inside a screen/tmux session; Snakemake itself stays light and
+# Replace the <...> placeholders here (a --default-resources on the command line would replace
+# this whole block). Run from a login node inside a screen/tmux session; Snakemake stays light and
 # submits one SLURM job per Snakemake job. The results folder must be on a file system that the
 # compute nodes share with the login node.
 
