@@ -35,6 +35,8 @@ class StepInfo:
     status: str = "none"
     slack: float = 0.0
     fallback: bool = False
+    active_input_bounds: int = 0
+    active_state_bounds: int = 0
 
 
 class Controller(Protocol):
@@ -98,7 +100,8 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
     Returns one row per sample: t_s, speed_rpm, fuel_mm3, p_im_trg_bar, x_egr_trg, p_im_bar,
     x_egr (true plant values), p_im_meas_bar, x_egr_meas (what the controller saw),
     u_egr_pct, u_vgt_pct (applied), u_egr_ff_pct, u_vgt_ff_pct, solve_time_ms, iterations,
-    qp_status, slack, fallback, lambda.
+    qp_status, slack, fallback, active_input_bounds and active_state_bounds (bound rows active
+    over the horizon), lambda.
     """
     speed = traj["speed_rpm"].to_numpy(float)
     fuel = traj["fuel_mm3"].to_numpy(float)
@@ -122,6 +125,7 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
     iters = np.zeros(n, dtype=np.int64)
     slack = np.zeros(n)
     fallback = np.zeros(n, dtype=bool)
+    active = np.zeros((n, 2), dtype=np.int64)
     status = np.empty(n, dtype=object)
     every = max(1, n // 20)
     for k in range(n):
@@ -138,6 +142,7 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
         solve_ms[k] = info.solve_time_ms if info.solve_time_ms > 0 else wall_ms
         iters[k], slack[k], fallback[k], status[k] = (info.iterations, info.slack,
                                                       info.fallback, str(info.status))
+        active[k] = (info.active_input_bounds, info.active_state_bounds)
         plant.step(state, speed[k], fuel[k], u[0], u[1])
         if progress is not None and (k % every == 0 or k == n - 1):
             progress(k + 1, n)
@@ -149,7 +154,8 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
         "u_egr_pct": rec_u[:, 0], "u_vgt_pct": rec_u[:, 1],
         "u_egr_ff_pct": ff[:, 0], "u_vgt_ff_pct": ff[:, 1],
         "solve_time_ms": solve_ms, "iterations": iters, "qp_status": status.astype(str),
-        "slack": slack, "fallback": fallback, "lambda": rec_lambda,
+        "slack": slack, "fallback": fallback, "active_input_bounds": active[:, 0],
+        "active_state_bounds": active[:, 1], "lambda": rec_lambda,
     })
 
 

@@ -55,7 +55,9 @@ class RegionScheduledMPC:
                              weights=self._weights_at(speed_rpm, fuel_mm3))
         return u, StepInfo(solve_time_ms=d.solve_time_ms, iterations=int(d.iterations),
                            status=str(d.status), slack=float(np.max(np.abs(d.slack))),
-                           fallback=bool(d.fallback))
+                           fallback=bool(d.fallback),
+                           active_input_bounds=int(d.n_active_input_bounds),
+                           active_state_bounds=int(d.n_active_state_bounds))
 
 
 def weights_by_region(table: pd.DataFrame, model: str, source: str = "weights table"
