@@ -54,23 +54,25 @@ tuning:
   min_step: {p_im: 0.02, x_egr: 0.01}
   t_before_s: 0.5
   t_after_s: 3.0
+  x_egr_scale: 10.0            # an x_egr error of 0.01 weighs like 0.1 bar of p_im at priority 1
   search:
     method: cobyqa
     max_evaluations: 6
     seed: 0
-    start_log10: {q_p_im: 1.0, q_x_egr: 2.0, r_egr: -1.0, r_vgt: -1.0}
+    start_log10: {q_p_im: 1.0, x_egr_priority: 0.0, r_egr: -1.0, r_vgt: -1.0}
     bounds_log10:
-      q_p_im: [-2.0, 4.0]
-      q_x_egr: [-1.0, 5.0]
+      q_p_im: [-1.0, 4.0]        # 1/bar^2
+      x_egr_priority: [-1.0, 1.0]  # q_x_egr = q_p_im * priority * x_egr_scale^2: both stay in
+                                   # the cost (free, the search switched x_egr off in places)
       r_egr: [-4.0, 2.0]
       r_vgt: [-4.0, 2.0]
   pi:                          # the production-style baseline, tuned the same way
     start_log10: {kp_vgt: 1.5, ki_vgt: 2.0, kp_egr: 2.0, ki_egr: 2.5}
     bounds_log10:
-      kp_vgt: [-1.0, 4.0]        # % VGT per bar
-      ki_vgt: [-1.0, 4.0]        # % VGT per bar s
-      kp_egr: [-1.0, 4.5]        # % EGR per unit EGR rate
-      ki_egr: [-1.0, 5.0]        # % EGR per unit EGR rate and s
+      kp_vgt: [0.0, 4.0]         # % VGT per bar
+      ki_vgt: [0.0, 4.0]         # % VGT per bar s
+      kp_egr: [1.0, 4.5]         # % EGR per unit EGR rate
+      ki_egr: [1.0, 5.0]         # % EGR per unit EGR rate and s
   example_point: {speed_rpm: 1000, fuel_mm3: 40, model: A}
 
 closed_loop:

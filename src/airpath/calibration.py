@@ -127,6 +127,21 @@ def result_row(model: str, region: int, result: TuningResult,
     return row
 
 
+def mpc_weights(search_values: dict[str, float], x_egr_scale: float):
+    """MPCWeights from the calibration's search parameters: q_p_im [1/bar^2], the EGR-rate
+    priority (q_x_egr relative to q_p_im after scaling: 1 means an x_egr error of 1/x_egr_scale
+    weighs like a p_im error of 1 bar... i.e. q_x_egr = q_p_im * priority * x_egr_scale^2), and
+    the move weights r_egr, r_vgt [1/%^2]. Searching the priority within bounds, rather than
+    q_x_egr freely, keeps both outputs in the cost: left free, the search would switch EGR-rate
+    tracking off in regions where the fuel steps barely move the EGR-rate target."""
+    from airpath.mpc import MPCWeights
+
+    q = float(search_values["q_p_im"])
+    return MPCWeights(q_p_im=q, q_x_egr=q * float(search_values["x_egr_priority"])
+                      * float(x_egr_scale) ** 2, r_egr=float(search_values["r_egr"]),
+                      r_vgt=float(search_values["r_vgt"]))
+
+
 def empty_region_row(model: str, region: int, start: dict[str, float]) -> dict:
     """The weights.parquet row of a region without any grid point: the start values, NaN
     metrics, not tuned (same columns and types as result_row)."""

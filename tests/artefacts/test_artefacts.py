@@ -579,6 +579,7 @@ def test_regions(study):
 
 
 WEIGHTS = ["q_p_im", "q_x_egr", "r_egr", "r_vgt"]
+SEARCHED = ["q_p_im", "x_egr_priority", "r_egr", "r_vgt"]  # q_x_egr is derived from these
 GAINS = ["kp_vgt", "ki_vgt", "kp_egr", "ki_egr"]
 
 
@@ -612,7 +613,10 @@ def test_tuning_pairs(study, model, region):
     check_rows(df, 1, where)
     assert df.model.iloc[0] == model and int(df.region.iloc[0]) == region, where
     search = study.config["tuning"]["search"]
-    check_tuned(df, WEIGHTS, search, where)
+    check_tuned(df, SEARCHED, search, where)
+    scale = study.config["tuning"]["x_egr_scale"]
+    assert np.allclose(df.q_x_egr, df.q_p_im * df.x_egr_priority * scale**2), (
+        f"{where}: q_x_egr is not q_p_im * x_egr_priority * x_egr_scale^2")
 
 
 def test_tuning_weights(study):
@@ -622,7 +626,7 @@ def test_tuning_weights(study):
     check_rows(df, len(MODELS) * len(REGIONS), where)
     pairs = set(zip(df.model, df.region.astype(int), strict=True))
     assert pairs == {(m, r) for m in MODELS for r in REGIONS}, f"{where}: (model, region) pairs"
-    check_tuned(df, WEIGHTS, study.config["tuning"]["search"], where)
+    check_tuned(df, SEARCHED, study.config["tuning"]["search"], where)
     for _, row in df.iterrows():
         pair = study.parquet(f"tuning/pairs/{row.model}_{int(row.region)}.parquet").iloc[0]
         assert np.allclose(row[WEIGHTS].to_numpy(float), pair[WEIGHTS].to_numpy(float)), (

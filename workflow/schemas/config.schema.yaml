@@ -30,10 +30,10 @@ definitions:
   weights_log10:
     type: object
     additionalProperties: false
-    required: [q_p_im, q_x_egr, r_egr, r_vgt]
+    required: [q_p_im, x_egr_priority, r_egr, r_vgt]
     properties:
       q_p_im: {type: number}
-      q_x_egr: {type: number}
+      x_egr_priority: {type: number}
       r_egr: {type: number}
       r_vgt: {type: number}
 properties:
@@ -200,8 +200,8 @@ properties:
   tuning:
     type: object
     additionalProperties: false
-    required: [desired, spec, regions, points_per_region, fuel_step_mm3, min_step, t_before_s,
-               t_after_s, search, pi, example_point]
+    required: [desired, spec, regions, points_per_region, x_egr_scale, fuel_step_mm3, min_step,
+               t_before_s, t_after_s, search, pi, example_point]
     properties:
       desired:
         type: object
@@ -238,6 +238,7 @@ properties:
           fuel_threshold_mm3: {$ref: "#/definitions/positive"}
           x_egr_threshold: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
       points_per_region: {type: integer, minimum: 1, maximum: 20}
+      x_egr_scale: {$ref: "#/definitions/positive"}
       fuel_step_mm3: {$ref: "#/definitions/positive"}
       min_step:
         type: object
@@ -260,10 +261,10 @@ properties:
           bounds_log10:
             type: object
             additionalProperties: false
-            required: [q_p_im, q_x_egr, r_egr, r_vgt]
+            required: [q_p_im, x_egr_priority, r_egr, r_vgt]
             properties:
               q_p_im: {$ref: "#/definitions/bounds"}
-              q_x_egr: {$ref: "#/definitions/bounds"}
+              x_egr_priority: {$ref: "#/definitions/bounds"}
               r_egr: {$ref: "#/definitions/bounds"}
               r_vgt: {$ref: "#/definitions/bounds"}
       pi:

@@ -1,6 +1,6 @@
 """Rule figure_tuning_example: the study's Fig. 8 (before and after tuning at one point)."""
 
-from airpath.calibration import StepExperiment, step_cases
+from airpath.calibration import StepExperiment, mpc_weights, step_cases
 from airpath.closed_loop import run_closed_loop
 from airpath.control.mpc_controller import RegionScheduledMPC, weights_by_region
 from airpath.engine.params import params_from_config
@@ -8,7 +8,7 @@ from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet
 from airpath.logs import run_logged
 from airpath.lpv import LPVModel
-from airpath.mpc import MPCConfig, MPCWeights
+from airpath.mpc import MPCConfig
 from airpath.report.tuning_figures import tuning_example_figure
 from airpath.tuning import DesiredResponse, OperatingPoint
 from airpath.tuning.regions import REGION_LABELS, RegionTable
@@ -28,7 +28,8 @@ def main(log, smk):
     lpv = LPVModel.from_table(read_parquet(lpv_path))
     cfg = MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc")
     tuned = weights_by_region(read_parquet(smk.input.weights), model)[region]
-    start = MPCWeights(**{k: 10.0 ** v for k, v in tun["search"]["start_log10"].items()})
+    start = mpc_weights({k: 10.0 ** v for k, v in tun["search"]["start_log10"].items()},
+                        tun["x_egr_scale"])
     dt = num["dt_control_s"]
     pt = OperatingPoint(region, -1, -1, float(ex["speed_rpm"]), float(ex["fuel_mm3"]), "example")
     case = step_cases(params, maps, [pt], StepExperiment(tun["fuel_step_mm3"], tun["t_before_s"],

@@ -3,7 +3,7 @@
 import numba
 import pandas as pd
 
-from airpath.calibration import empty_region_row, result_row, tune_region
+from airpath.calibration import empty_region_row, mpc_weights, result_row, tune_region
 from airpath.control.factory import region_table
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.control.pi import GainScheduledPI, PIGains
@@ -12,7 +12,7 @@ from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
 from airpath.lpv import LPVModel
-from airpath.mpc import MPCConfig, MPCWeights
+from airpath.mpc import MPCConfig
 from airpath.tuning import representative_points
 
 
@@ -39,11 +39,14 @@ def main(log, smk):
         cfg = MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc")
 
         def make_controller(w):
-            return RegionScheduledMPC(family, lpv, cfg, {region: MPCWeights(**w)})
+            return RegionScheduledMPC(family, lpv, cfg,
+                                      {region: mpc_weights(w, tun["x_egr_scale"])})
     model = family.removeprefix("mpc_")
     if not points:
         log.info("region %d has no grid point: nothing to tune, start values kept", region)
         row = empty_region_row(model, region, {k: 10.0 ** v for k, v in start.items()})
+        if family != "pi":
+            row["q_x_egr"] = mpc_weights(row, tun["x_egr_scale"]).q_x_egr
         write_parquet(pd.DataFrame([row]), smk.output[0])
         return
     log.info("%s, region %d, points %s", family, region,
@@ -51,6 +54,8 @@ def main(log, smk):
     result = tune_region(params, maps, points, make_controller, tun, dict(start), dict(bounds),
                          dt, num["substeps"], log=log, label=f"{family} region {region}")
     row = result_row(model, region, result, points)
+    if family != "pi":
+        row["q_x_egr"] = mpc_weights(result.weights, tun["x_egr_scale"]).q_x_egr
     log.info("result: %s", row)
     write_parquet(pd.DataFrame([row]), smk.output[0])
 
