@@ -13,11 +13,20 @@ import pandas as pd
 from airpath.errors import InputError
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic_target(path: str | os.PathLike) -> tuple[Path, Path]:
+    """A temporary file beside ``path`` (same file system, so os.replace is atomic), with the
+    permissions a plainly created file would get (mkstemp alone makes it owner-only)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())
     return path, Path(tmp)
 
 
@@ -35,6 +44,17 @@ def write_parquet(df: pd.DataFrame, path: str | os.PathLike, metadata: dict | No
             merged.update({str(k).encode(): str(v).encode() for k, v in metadata.items()})
             table = table.replace_schema_metadata(merged)
         pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_text(text: str, path: str | os.PathLike) -> None:
+    """Write a text file (UTF-8) atomically."""
+    path, tmp = _atomic_target(path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
     finally:
         if tmp.exists():

@@ -3,13 +3,11 @@
 import numba
 
 from airpath.closed_loop import run_closed_loop, tracking_errors
-from airpath.control.factory import build_controller, region_table
+from airpath.control.factory import controller_from_files
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import Progress, run_logged
-from airpath.lpv import LPVModel
-from airpath.mpc import MPCConfig
 
 
 def main(log, smk):
@@ -17,18 +15,10 @@ def main(log, smk):
     name = smk.wildcards.controller
     params = params_from_config(smk.params.engine)
     traj = cycle_window(read_parquet(smk.input.trajectory), smk.params.window_s)
-    kw = {}
-    if "regions" in smk.input.keys():
-        kw["regions"] = region_table(read_parquet(smk.input.regions))
-    if "lpv" in smk.input.keys():
-        kw.update(lpv=LPVModel.from_table(read_parquet(smk.input.lpv), source=smk.input.lpv),
-                  weights=read_parquet(smk.input.weights),
-                  mpc_cfg=MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc"))
-    if "pi_gains" in smk.input.keys():
-        mpc = smk.params.mpc
-        kw.update(pi_gains=read_parquet(smk.input.pi_gains), u_min=mpc["u_min"],
-                  u_max=mpc["u_max"], dt_s=smk.params.numerics["dt_control_s"])
-    controller = build_controller(name, **kw)
+    inp = smk.input
+    controller = controller_from_files(
+        name, mpc=smk.params.mpc, dt_s=smk.params.numerics["dt_control_s"],
+        **{k: inp[k] for k in ("regions", "lpv", "weights", "pi_gains") if k in inp.keys()})
     num = smk.params.numerics
     log.info("%s over %s: %d steps (%.0f s)", name, smk.wildcards.cycle, len(traj),
              len(traj) * num["dt_control_s"])

@@ -4,13 +4,11 @@ import numba
 import pandas as pd
 
 from airpath.closed_loop import run_closed_loop, tracking_errors
-from airpath.control.factory import build_controller, region_table
+from airpath.control.factory import controller_from_files
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
-from airpath.lpv import LPVModel
-from airpath.mpc import MPCConfig
 from airpath.report.tables import constraint_violations
 from airpath.robustness import RobustnessSpec, perturbed_params, sample_draw, sensors_for
 
@@ -27,18 +25,13 @@ def main(log, smk):
     plant = perturbed_params(nominal, draw)
     traj = cycle_window(read_parquet(smk.input.trajectory), smk.params.window_s)
     num, mpc = smk.params.numerics, smk.params.mpc
-    regions = region_table(read_parquet(smk.input.regions))
     rows = []
+    inp = smk.input
     for name in smk.params.controllers:
-        kw = {"regions": regions}
-        if name.startswith("mpc_"):
-            kw.update(lpv=LPVModel.from_table(read_parquet(smk.input[f"lpv_{name[-1]}"])),
-                      weights=read_parquet(smk.input.weights),
-                      mpc_cfg=MPCConfig.from_dict(dict(mpc), source="config: mpc"))
-        elif name == "pi":
-            kw.update(pi_gains=read_parquet(smk.input.pi_gains), u_min=mpc["u_min"],
-                      u_max=mpc["u_max"], dt_s=num["dt_control_s"])
-        ctl = build_controller(name, **kw)
+        model = name.removeprefix("mpc_")
+        ctl = controller_from_files(
+            name, mpc=mpc, dt_s=num["dt_control_s"], regions=inp.regions,
+            lpv=inp.get(f"lpv_{model}"), weights=inp.get("weights"), pi_gains=inp.get("pi_gains"))
         df = run_closed_loop(plant, traj, ctl, num["dt_control_s"], num["substeps"],
                              sensors=sensors_for(spec, draw))
         row = {"sample": sample, "controller": name, **draw}

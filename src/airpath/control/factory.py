@@ -44,3 +44,27 @@ def build_controller(name: str, *, lpv: LPVModel | None = None, weights: pd.Data
         return GainScheduledPI.from_table(pi_gains, regions, dt_s=dt_s, u_min=u_min,
                                           u_max=u_max)
     raise InputError("closed loop", "controller", f"one of {CONTROLLERS}", name)
+
+
+def controller_from_files(name: str, *, mpc: dict, dt_s: float, regions: str | None = None,
+                          lpv: str | None = None, weights: str | None = None,
+                          pi_gains: str | None = None) -> Controller:
+    """``build_controller`` from artefact paths (None where the controller needs none) and the
+    ``mpc`` config section (for the PI only its input bounds u_min, u_max are read)."""
+    from airpath.io import read_parquet
+
+    kw = {}
+    if regions is not None:
+        kw["regions"] = region_table(read_parquet(regions))
+    if name.startswith("mpc_"):
+        if lpv is None or weights is None:
+            raise InputError(name, "inputs", "the LPV table and the tuned weights")
+        kw.update(lpv=LPVModel.from_table(read_parquet(lpv), source=lpv),
+                  weights=read_parquet(weights),
+                  mpc_cfg=MPCConfig.from_dict(dict(mpc), source="config: mpc"))
+    elif name == "pi":
+        if pi_gains is None:
+            raise InputError(name, "inputs", "the tuned PI gains")
+        kw.update(pi_gains=read_parquet(pi_gains), u_min=mpc["u_min"], u_max=mpc["u_max"],
+                  dt_s=dt_s)
+    return build_controller(name, **kw)
