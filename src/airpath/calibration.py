@@ -156,6 +156,12 @@ def empty_region_row(model: str, region: int, start: dict[str, float]) -> dict:
     return row
 
 
+def desired_responses(desired_cfg: dict, dt_s: float) -> dict[str, DesiredResponse]:
+    """G(z) of each output from the config's {output: {tau_s, overshoot_pct}}."""
+    return {o: DesiredResponse(v["tau_s"], v["overshoot_pct"], dt_s)
+            for o, v in desired_cfg.items()}
+
+
 def tune_region(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],
                 make_controller: Callable[[dict[str, float]], Controller], tuning_cfg: dict,
                 start_log10: dict[str, float], bounds_log10: dict[str, tuple[float, float]],
@@ -165,8 +171,7 @@ def tune_region(params: EngineParams, maps: OperatingMaps, points: list[Operatin
     of airpath.tuning.tune_weights over the parameters named in ``start_log10``."""
     from airpath.tuning import TuningSpec, tune_weights
 
-    desired = {o: DesiredResponse(v["tau_s"], v["overshoot_pct"], dt_s)
-               for o, v in tuning_cfg["desired"].items()}
+    desired = desired_responses(tuning_cfg["desired"], dt_s)
     spec = TuningSpec(t90_max_s=dict(tuning_cfg["spec"]["t90_max_s"]),
                       overshoot_max_pct=dict(tuning_cfg["spec"]["overshoot_max_pct"]))
     exp = StepExperiment(tuning_cfg["fuel_step_mm3"], tuning_cfg["t_before_s"],

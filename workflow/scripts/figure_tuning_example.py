@@ -1,7 +1,8 @@
 """Rule figure_tuning_example: the study's Fig. 8 (before and after tuning at one point)."""
 
-from airpath.calibration import StepExperiment, mpc_weights, step_cases
+from airpath.calibration import StepExperiment, desired_responses, mpc_weights, step_cases
 from airpath.closed_loop import run_closed_loop
+from airpath.control.factory import region_table
 from airpath.control.mpc_controller import RegionScheduledMPC, weights_by_region
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import OperatingMaps
@@ -10,8 +11,8 @@ from airpath.logs import run_logged
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.report.tuning_figures import tuning_example_figure
-from airpath.tuning import DesiredResponse, OperatingPoint
-from airpath.tuning.regions import REGION_LABELS, RegionTable
+from airpath.tuning import OperatingPoint
+from airpath.tuning.regions import REGION_LABELS
 
 
 def main(log, smk):
@@ -19,9 +20,7 @@ def main(log, smk):
     ex = tun["example_point"]
     params = params_from_config(smk.params.engine)
     maps = OperatingMaps(read_parquet(smk.input.steady_state))
-    reg = read_parquet(smk.input.regions).sort_values(["speed_rpm", "fuel_mm3"])
-    table = RegionTable(maps.speed_grid_rpm, maps.fuel_grid_mm3, reg["region"].to_numpy()
-                        .reshape(maps.speed_grid_rpm.size, maps.fuel_grid_mm3.size))
+    table = region_table(read_parquet(smk.input.regions))
     region = table.lookup(ex["speed_rpm"], ex["fuel_mm3"])
     model = ex["model"]
     lpv_path = [p for p in smk.input.lpv if p.endswith(f"model_{model}.parquet")][0]
@@ -38,8 +37,7 @@ def main(log, smk):
     for label, w in (("start weights", start), ("tuned weights", tuned)):
         ctl = RegionScheduledMPC(f"mpc_{model}", lpv, cfg, {region: w})
         runs[label] = run_closed_loop(params, case.traj, ctl, dt, num["substeps"], x0=case.x0)
-    desired = {o: DesiredResponse(v["tau_s"], v["overshoot_pct"], dt)
-               for o, v in tun["desired"].items()}
+    desired = desired_responses(tun["desired"], dt)
     tuning_example_figure(runs, desired, f"MPC-{model} at {ex['speed_rpm']:g} rpm, "
                           f"{ex['fuel_mm3']:g} mm$^3$: fuel step +{tun['fuel_step_mm3']:g} "
                           f"mm$^3$ (region {region} {REGION_LABELS[region]})", smk.output[0])

@@ -2,7 +2,7 @@
 
 import pandas as pd
 
-from airpath.calibration import step_response_metrics
+from airpath.calibration import desired_responses, step_response_metrics
 from airpath.closed_loop import run_closed_loop, step_trajectory
 from airpath.control.factory import build_controller, region_table
 from airpath.engine.params import params_from_config
@@ -13,7 +13,6 @@ from airpath.logs import run_logged
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.report.tables import tip_in_out_table
-from airpath.tuning import DesiredResponse
 
 
 def main(log, smk):
@@ -24,8 +23,7 @@ def main(log, smk):
     cfg = MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc")
     num, tip = smk.params.numerics, smk.params.tip
     dt = num["dt_control_s"]
-    desired = {o: DesiredResponse(v["tau_s"], v["overshoot_pct"], dt)
-               for o, v in smk.params.desired.items()}
+    desired = desired_responses(smk.params.desired, dt)
     runs, metrics = [], {}
     for path in smk.input.lpv:
         model = path.split("model_")[-1][0]

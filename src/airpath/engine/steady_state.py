@@ -96,14 +96,17 @@ def _complete(params: EngineParams, z, speed, fuel_mm3, u_egr, u_vgt_open, resid
     )
 
 
-def _polish(params, z0, speed, u_delta, u_egr, u_vgt_open, tol):
+def _scaled_residual(z, speed, u_delta, u_egr, u_vgt_open, p, y):
+    """dz/dt of the gas and turbo states, each as relative change per characteristic time."""
+    return gas_residual(z, speed, u_delta, u_egr, u_vgt_open, p, y) * T_SCALE / Z_SCALE
+
+
+def _polish(params, z0, speed, u_delta, u_egr, u_vgt_open):
     p = params.to_vector()
     y = np.empty(NY)
 
     def fun(zs):
-        return (
-            gas_residual(zs * Z_SCALE, speed, u_delta, u_egr, u_vgt_open, p, y) * T_SCALE / Z_SCALE
-        )
+        return _scaled_residual(zs * Z_SCALE, speed, u_delta, u_egr, u_vgt_open, p, y)
 
     sol = root(fun, np.asarray(z0) / Z_SCALE, method="hybr", options={"xtol": 1e-12})
     z = sol.x * Z_SCALE
@@ -152,7 +155,6 @@ def equilibrium(
     u_egr_pct: float,
     u_vgt_pct: float,
     z_guess=None,
-    tol: float = 1e-9,
 ) -> SteadyState:
     """Equilibrium for fixed speed [rpm], fuel [mm^3/stroke], EGR [% open], VGT [% closed].
 
@@ -163,39 +165,23 @@ def equilibrium(
         z_guess = settle_batch(params, [speed_rpm], fuel_mm3, u_egr_pct, u_vgt_pct)[0]
     u_vgt_open = float(vgt_closed_to_open_pct(u_vgt_pct))
     u_delta = fuel_mm3 * params.fuel_density
-    z, resid, sol = _polish(
-        params, z_guess, float(speed_rpm), u_delta, float(u_egr_pct), u_vgt_open, tol
-    )
+    z, resid, sol = _polish(params, z_guess, float(speed_rpm), u_delta, float(u_egr_pct),
+                            u_vgt_open)
     if not (resid <= RESIDUAL_TOL and np.all(np.isfinite(z))):
         # Newton stalls where the equilibrium sits on a kink of the turbine-efficiency map
         # (c_m switches branch near c_m2): settle longer by simulation, which converges there.
         z = settle_batch(
             params, [speed_rpm], fuel_mm3, u_egr_pct, u_vgt_pct, duration_s=4 * SETTLE_S, z0=z_guess
         )[0]
-        z, resid, sol = _polish(
-            params, z, float(speed_rpm), u_delta, float(u_egr_pct), u_vgt_open, tol
-        )
+        z, resid, sol = _polish(params, z, float(speed_rpm), u_delta, float(u_egr_pct),
+                                u_vgt_open)
         if not resid <= RESIDUAL_TOL:
             z = settle_batch(
                 params, [speed_rpm], fuel_mm3, u_egr_pct, u_vgt_pct, duration_s=4 * SETTLE_S, z0=z
             )[0]
-            resid = float(
-                np.max(
-                    np.abs(
-                        gas_residual(
-                            z,
-                            float(speed_rpm),
-                            u_delta,
-                            float(u_egr_pct),
-                            u_vgt_open,
-                            params.to_vector(),
-                            np.empty(NY),
-                        )
-                        * T_SCALE
-                        / Z_SCALE
-                    )
-                )
-            )
+            resid = float(np.max(np.abs(_scaled_residual(
+                z, float(speed_rpm), u_delta, float(u_egr_pct), u_vgt_open, params.to_vector(),
+                np.empty(NY)))))
     if not (resid <= KINK_RESIDUAL_TOL and np.all(np.isfinite(z))):
         raise SteadyStateError(
             f"no equilibrium at {speed_rpm} rpm, {fuel_mm3} mm^3, EGR {u_egr_pct} %, "
@@ -242,7 +228,7 @@ def actuators_for_targets(
     def fun(v):
         z = v[:5] * Z_SCALE
         u_egr, u_vgt_open = v[5:] * u_scale
-        r = gas_residual(z, speed, u_delta, u_egr, u_vgt_open, p, y) * T_SCALE / Z_SCALE
+        r = _scaled_residual(z, speed, u_delta, u_egr, u_vgt_open, p, y)
         return np.concatenate(
             [r, [(y[OUT["p_im_pa"]] / 1e5 - p_im_bar) * 10.0, (y[OUT["x_egr"]] - x_egr) * 10.0]]
         )
