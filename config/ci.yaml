@@ -4,6 +4,9 @@
 
 results_dir: results-ci
 
+engine:
+  turbine_efficiency: smooth   # as config.yaml (`published`: the fit as published)
+
 grid:
   speed_rpm: [800, 1600, 2400]
   fuel_mm3: [10, 50, 90]

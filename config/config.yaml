@@ -11,6 +11,7 @@ engine:
   idle_speed_rpm: 800
   governor_cutoff_rpm: 3000    # full-load torque falls linearly to zero above the grid
   fuel_density_mg_per_mm3: 0.83
+  turbine_efficiency: smooth   # smooth | published (docs/turbine-efficiency-smoothing.md)
   thermal:                     # wall-temperature model (Case I algebraic, Case II states)
     UA_e_W_per_K: 104.6
     UA_o_W_per_K: 41.8

@@ -90,6 +90,8 @@ BAD = [
     ("wrong type: grid not a list", {"grid": {"speed_rpm": 800}}, "grid.speed_rpm"),
     ("negative horizon", {"mpc": {"horizon": -5}}, "mpc.horizon"),
     ("missing required key", {"engine": {"n_cyl": None}}, "engine: 'n_cyl'"),
+    ("unknown turbine efficiency form", {"engine": {"turbine_efficiency": "spline"}},
+     "engine.turbine_efficiency"),
     ("non-increasing speed grid", {"grid": {"speed_rpm": [800, 1600, 1600, 2400]}},
      "grid.speed_rpm"),
     ("decreasing fuel grid", {"grid": {"fuel_mm3": [10, 50, 40, 90]}}, "grid.fuel_mm3"),

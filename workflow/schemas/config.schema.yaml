@@ -42,7 +42,8 @@ properties:
     type: object
     additionalProperties: false
     required: [parameters_file, displacement_l, n_cyl, rated_speed_rpm, idle_speed_rpm,
-               governor_cutoff_rpm, fuel_density_mg_per_mm3, thermal, overrides]
+               governor_cutoff_rpm, fuel_density_mg_per_mm3, turbine_efficiency, thermal,
+               overrides]
     properties:
       parameters_file: {type: string, minLength: 1}
       displacement_l: {type: number, exclusiveMinimum: 0.5, maximum: 20}
@@ -51,6 +52,9 @@ properties:
       idle_speed_rpm: {type: number, minimum: 300, maximum: 1500}
       governor_cutoff_rpm: {type: number, minimum: 1000, maximum: 7000}
       fuel_density_mg_per_mm3: {type: number, minimum: 0.6, maximum: 1.0}
+      # c_m of the turbine efficiency: smooth near c_m2 (default) or the published near-step
+      # (docs/turbine-efficiency-smoothing.md)
+      turbine_efficiency: {enum: [smooth, published]}
       thermal:
         type: object
         additionalProperties: false

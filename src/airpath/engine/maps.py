@@ -24,6 +24,7 @@ from scipy.optimize import brentq
 from airpath.engine.model import OUT
 from airpath.engine.params import EngineParams
 from airpath.engine.steady_state import (
+    GAS,
     SteadyState,
     actuators_for_targets,
     equilibrium,
@@ -124,14 +125,20 @@ def egr_rate_target(spec: SetpointSpec, speed_rpm, fuel_mm3, speed_grid, fuel_gr
     )
 
 
-def _egr_for(params, speed, fuel, vgt, target_fn, lo, hi, z0):
+def _egr_for(params, speed, fuel, vgt, target_fn, lo, hi, cache, starts):
     """EGR position in [lo, hi] where target_fn(equilibrium) crosses zero (target_fn decreasing
-    in EGR opening is not required: brentq only needs a sign change). Returns (egr, ss)."""
-    cache: dict[float, SteadyState] = {}
+    in EGR opening is not required: brentq only needs a sign change). Returns (egr, ss).
+
+    ``cache`` (EGR position -> SteadyState, shared between calls at one point) holds the
+    equilibria solved so far, ``starts`` (EGR position -> gas state) the settled states; each
+    new equilibrium is polished from the nearest of both in EGR position, so Newton always
+    starts next to the answer."""
 
     def eq(u):
         if u not in cache:
-            cache[u] = equilibrium(params, speed, fuel, u, vgt, z_guess=z0)
+            guesses = {**starts, **{v: ss.x[GAS] for v, ss in cache.items()}}
+            near = min(guesses, key=lambda v: abs(v - u))
+            cache[u] = equilibrium(params, speed, fuel, u, vgt, z_guess=guesses[near])
         return cache[u]
 
     f_lo, f_hi = target_fn(eq(lo)), target_fn(eq(hi))
@@ -150,7 +157,11 @@ def build_setpoint_maps(
 
     Columns: speed_rpm, fuel_mm3, p_im_bar, x_egr (the set-points), u_egr_pct, u_vgt_pct (the
     feed-forward, VGT in % closed), lambda, torque_nm, maf_kg_s, p_em_bar, turbo_speed_rad_s,
-    t_em_k, t_we_k, t_wc_k, limited_by ('egr_target' | 'lambda_floor' | 'egr_max' | 'egr_min').
+    t_em_k, t_we_k, t_wc_k, limited_by ('egr_target' | 'lambda_floor' | 'egr_max' | 'egr_min'),
+    solver_residual (max scaled residual of the set-point equilibrium, <= RESIDUAL_TOL).
+
+    The plant is settled (as one batch) at the EGR margin box's two ends; every equilibrium is
+    then a Newton polish from a neighbouring one (no long settling anywhere).
     """
     speed_grid = np.asarray(speed_grid_rpm, float)
     fuel_grid = np.asarray(fuel_grid_mm3, float)
@@ -158,11 +169,13 @@ def build_setpoint_maps(
     S, F = S.ravel(), F.ravel()
     vgt = vgt_schedule(spec, S, F, speed_grid, fuel_grid)
     x_des = egr_rate_target(spec, S, F, speed_grid, fuel_grid)
-    mid_egr = 0.5 * (spec.egr_min_pct + spec.egr_max_pct)
-    z0 = settle_batch(params, S, F, mid_egr, vgt)
+    z_lo = settle_batch(params, S, F, spec.egr_min_pct, vgt)
+    z_hi = settle_batch(params, S, F, spec.egr_max_pct, vgt)
     rows = []
     for i in range(S.size):
         speed, fuel = float(S[i]), float(F[i])
+        cache: dict[float, SteadyState] = {}
+        starts = {spec.egr_min_pct: z_lo[i], spec.egr_max_pct: z_hi[i]}
         egr, ss = _egr_for(
             params,
             speed,
@@ -171,7 +184,8 @@ def build_setpoint_maps(
             lambda e, xd=x_des[i]: xd - e.x_egr,
             spec.egr_min_pct,
             spec.egr_max_pct,
-            z0[i],
+            cache,
+            starts,
         )
         limited = "egr_target"
         if np.isclose(egr, spec.egr_max_pct):
@@ -187,7 +201,8 @@ def build_setpoint_maps(
                 lambda e: e.y[OUT["lambda"]] - spec.lambda_min,
                 spec.egr_min_pct,
                 egr,
-                ss.x[:5],
+                cache,
+                starts,
             )
             limited = "lambda_floor"
             if ss.y[OUT["lambda"]] < spec.lambda_min - 1e-6:
@@ -218,6 +233,7 @@ def build_setpoint_maps(
                 "t_wc_k": y[OUT["t_wc_k"]],
                 "x_egr_desired": float(x_des[i]),
                 "limited_by": limited,
+                "solver_residual": ss.residual,
             }
         )
         if progress is not None:

@@ -70,6 +70,8 @@ PARAM_NAMES = (
     "c_m3",
     "w_tlin",
     "c_mlin",
+    "turbine_eff_smooth",
+    "c_m_band",
     "K_t",
     "c_f1",
     "c_f2",
@@ -164,6 +166,7 @@ A_EGRMAX, C_EGR1, C_EGR2, C_EGR3 = _P["A_egrmax"], _P["c_egr1"], _P["c_egr2"], _
 PI_EGROPT, K_EGR, TAU_EGR1, TAU_EGR2 = _P["Pi_egropt"], _P["K_egr"], _P["tau_egr1"], _P["tau_egr2"]
 A_VGTMAX, R_T, BSR_OPT = _P["A_vgtmax"], _P["R_t"], _P["BSR_opt"]
 C_M1, C_M2, C_M3, W_TLIN, C_MLIN = _P["c_m1"], _P["c_m2"], _P["c_m3"], _P["w_tlin"], _P["c_mlin"]
+TURBINE_EFF_SMOOTH, C_M_BAND = _P["turbine_eff_smooth"], _P["c_m_band"]
 K_T, C_F1, C_F2, C_VGT1, C_VGT2 = _P["K_t"], _P["c_f1"], _P["c_f2"], _P["c_vgt1"], _P["c_vgt2"]
 ETA_TMMAX, TAU_VGT = _P["eta_tmmax"], _P["tau_vgt"]
 R_COMP, C_PSI2, C_PHI2 = _P["R_c"], _P["c_psi2"], _P["c_phi2"]
@@ -187,6 +190,45 @@ _jit = nb.njit(cache=True, fastmath=False, error_model="numpy")
 @_jit
 def _clip(v, lo, hi):
     return lo if v < lo else (hi if v > hi else v)
+
+
+@_jit
+def smooth_ramp(x, d):
+    """max(x, 0) smoothed over |x| < d: the ramp convolved with the biweight kernel
+    15/(16 d) (1 - (t/d)^2)^2. Exactly 0 for x <= -d and exactly x for x >= d; C3 (its second
+    derivative is the kernel); nondecreasing. d <= 0 gives the plain ramp."""
+    if x >= d:
+        return x
+    if x <= -d:
+        return 0.0
+    u = x / d
+    u2 = u * u
+    # d r(u), r(u) = (u + 1)/2 + 15/16 (u^2/2 - u^4/6 + u^6/30 - 11/30): r(-1) = 0, r(1) = 1
+    poly = u2 * (0.5 - u2 * (1.0 / 6.0 - u2 / 30.0)) - 11.0 / 30.0
+    return d * (0.5 * (u + 1.0) + 0.9375 * poly)
+
+
+@_jit
+def turbine_c_m(w_t, p):
+    """The turbine-efficiency curvature c_m(w_t) [-] of eta_t = eta_tmmax - c_m (BSR - BSR_opt)^2.
+
+    Published fit (flag turbine_eff_smooth = 0): c_m = 0 below c_m2, a linear ramp to c_mlin at
+    w_tlin, then c_m1 (w_t - c_m2)^c_m3. With x = w_t - c_m2 and x_lin = w_tlin - c_m2 it equals
+    c_m1 max(x, x_lin)^c_m3 * clip(x / x_lin, 0, 1) (c_m1 x_lin^c_m3 = c_mlin). The smooth form
+    (flag 1) replaces both max(., 0) ramps in that product by ``smooth_ramp`` of half-width
+    c_m_band: identical to the published fit for w_t <= c_m2 - c_m_band and w_t >= w_tlin +
+    c_m_band, C3 and nondecreasing in between (docs/turbine-efficiency-smoothing.md)."""
+    x = w_t - p[C_M2]
+    x_lin = p[W_TLIN] - p[C_M2]
+    if p[TURBINE_EFF_SMOOTH] > 0.5:
+        d = p[C_M_BAND]
+        r_hi = smooth_ramp(x - x_lin, d)
+        return p[C_M1] * (x_lin + r_hi) ** p[C_M3] * (smooth_ramp(x, d) - r_hi) / x_lin
+    if x <= 0.0:
+        return 0.0
+    if x >= x_lin:
+        return p[C_M1] * x ** p[C_M3]
+    return p[C_MLIN] * x / x_lin
 
 
 @_jit
@@ -278,11 +320,7 @@ def rhs(x, n_e, u_delta, u_egr_cmd, u_vgt_cmd, p, transient, dx, y):
     gam_e = p[GAMMA_E]
     exp_t = 1.0 - pi_t ** (1.0 - 1.0 / gam_e)
     bsr = _clip(p[R_T] * w_t / math.sqrt(2.0 * p[C_PE] * t_em * exp_t), 0.0, 2.0 * p[BSR_OPT])
-    w_m = max(w_t, p[C_M2])
-    if w_m >= p[W_TLIN]:
-        c_m = p[C_M1] * (w_m - p[C_M2]) ** p[C_M3]
-    else:
-        c_m = p[C_MLIN] * (w_m - p[C_M2]) / (p[W_TLIN] - p[C_M2])
+    c_m = turbine_c_m(w_t, p)
     eta_t = _clip(p[ETA_TMMAX] - c_m * (bsr - p[BSR_OPT]) ** 2, 0.2, 1.0)
     power_t = w_tur * p[C_PE] * t_em * exp_t * eta_t
 

@@ -20,6 +20,11 @@ from airpath.errors import InputError
 
 PUBLISHED_DISPLACEMENT_L = 12.74
 PUBLISHED_REFERENCE_SPEED_RPM = 2000.0
+# Turbine efficiency: "published" keeps the fit's near-step of c_m at c_m2 (0 -> 1.4 over
+# w_tlin - c_m2, about 39 rad/s after rescaling); "smooth" spreads it over a band of half-width
+# C_M_BAND_FRACTION * c_m2 on either side (docs/turbine-efficiency-smoothing.md).
+TURBINE_EFFICIENCY_MODES = ("smooth", "published")
+C_M_BAND_FRACTION = 0.2
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,8 @@ class EngineParams:
     c_m3: float
     w_tlin: float  # rad/s
     c_mlin: float
+    turbine_eff_smooth: float  # 1: smooth c_m over the band c_m_band, 0: the published fit
+    c_m_band: float  # rad/s, half-width of the smooth c_m transition (beyond c_m2 and w_tlin)
     K_t: float
     c_f1: float
     c_f2: float
@@ -117,7 +124,8 @@ class EngineParams:
     # operation
     fuel_density: float  # mg/mm^3, to turn mm^3/stroke into mg/stroke
     # mean-piston-speed similarity: the speed argument of the friction and volumetric-efficiency
-    # fits is n_e * piston_speed_scale (stroke ratio k_v^(1/3) for a geometrically similar engine)
+    # fits is n_e * piston_speed_scale (the stroke ratio of geometrically similar cylinders,
+    # (per-cylinder volume ratio)^(1/3))
     piston_speed_scale: float
 
     def to_vector(self) -> np.ndarray:
@@ -141,7 +149,18 @@ class EngineParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and lo <= v <= hi):
                 raise InputError(source, name, f"a value in [{lo:g}, {hi:g}]", v)
+        if self.turbine_eff_smooth not in (0.0, 1.0):
+            raise InputError(source, "turbine_eff_smooth", "1 (smooth) or 0 (published)",
+                             self.turbine_eff_smooth)
+        if not self.w_tlin > self.c_m2:
+            raise InputError(source, "w_tlin", f"a speed above c_m2 ({self.c_m2:g} rad/s)",
+                             self.w_tlin)
         return self
+
+    @property
+    def turbine_efficiency(self) -> str:
+        """'smooth' or 'published' (the c_m form the plant uses)."""
+        return "smooth" if self.turbine_eff_smooth == 1.0 else "published"
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -186,6 +205,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "A_vgtmax": (1e-5, 5e-3),
     "R_t": (0.005, 0.2),
     "BSR_opt": (0.3, 1.5),
+    "c_m_band": (1.0, 2000.0),
     "K_t": (1.0, 5.0),
     "eta_tmmax": (0.3, 0.95),
     "tau_vgt": (1e-3, 2.0),
@@ -259,22 +279,33 @@ def build_params(
     fuel_density_mg_per_mm3: float = 0.83,
     overrides: dict[str, float] | None = None,
     source: str = "engine",
+    turbine_efficiency: str = "smooth",
 ) -> EngineParams:
     """Rescale the published 13 L set to ``displacement_l`` and ``n_cyl``.
 
     Volume scale k_v = V_d / 12.74 L on displacement and manifold volumes; flow scale
     k_f = (V_d n_rated) / (12.74 L * 2000 rpm) on the valve and turbine areas, turbomachinery
     radii R ~ sqrt(k_f) (equal tip speed, so turbo speeds scale by s = 1/sqrt(k_f): the speed
-    polynomials, c_m2 and w_tlin follow), the compressor's optimal flow W_copt ~ k_f (Q_c
-    rescaled to keep the efficiency map in the same place) and the inertia J_t ~ k_f^2.5
-    (geometric similarity). The friction and volumetric-efficiency fits are functions of speed
-    standing in for mean piston speed; a geometrically similar engine has its stroke scaled by
-    k_v^(1/3), so their speed argument is n_e k_v^(1/3) (without it the 13 L engine's friction,
-    extrapolated to 2800 rpm, would be an FMEP of 6.3 bar).
+    polynomials, c_m2 and w_tlin follow, and c_m1 becomes c_m1 s^(-c_m3) so that c_m(w_t) is the
+    published curve with its speed axis stretched by s, continuous at w_tlin as published), the
+    compressor's optimal flow W_copt ~ k_f (Q_c rescaled to keep the efficiency map in the same
+    place) and the inertia J_t ~ k_f^2.5 (geometric similarity). The friction and
+    volumetric-efficiency fits are functions of speed standing in for mean piston speed;
+    geometrically similar cylinders have their stroke scaled by the cube root of the
+    per-cylinder volume ratio, (k_v n_cyl,published / n_cyl)^(1/3), so their speed argument is
+    n_e times that (without it the 13 L engine's friction, extrapolated to 2800 rpm, would be an
+    FMEP of 6.3 bar).
+
+    ``turbine_efficiency``: "smooth" (default) spreads the published fit's near-step of c_m at
+    c_m2 over a band of half-width C_M_BAND_FRACTION c_m2 (a documented deviation, see
+    docs/turbine-efficiency-smoothing.md); "published" keeps the fit as published.
     """
     p = published
     if displacement_l <= 0 or rated_speed_rpm <= 0 or n_cyl < 1:
         raise InputError(source, "displacement_l/rated_speed_rpm/n_cyl", "positive values")
+    if turbine_efficiency not in TURBINE_EFFICIENCY_MODES:
+        raise InputError(source, "turbine_efficiency", f"one of {list(TURBINE_EFFICIENCY_MODES)}",
+                         turbine_efficiency)
     k_v = displacement_l / PUBLISHED_DISPLACEMENT_L
     k_f = (
         displacement_l
@@ -297,6 +328,7 @@ def build_params(
 
     c_wpsi, c_wphi = vec("c_wpsiVec", 3), vec("c_wphiVec", 3)
     c_m, q_c, c_vol = vec("c_mVec", 3), vec("Q_c", 4), vec("c_volVec", 3)
+    n_cyl_published = scalar("n_cyl")
     c_fr, c_egr = vec("c_fricVec", 3), vec("c_egr", 3)
     params = EngineParams(
         c_pa=scalar("c_pa"),
@@ -339,11 +371,13 @@ def build_params(
         A_vgtmax=scalar("A_vgtmax") * k_f,
         R_t=scalar("R_t") * math.sqrt(k_f),
         BSR_opt=scalar("BSR_opt"),
-        c_m1=c_m[0],
+        c_m1=c_m[0] * s ** (-c_m[2]),
         c_m2=c_m[1] * s,
         c_m3=c_m[2],
         w_tlin=scalar("w_tlin") * s,
         c_mlin=scalar("c_mlin"),
+        turbine_eff_smooth=1.0 if turbine_efficiency == "smooth" else 0.0,
+        c_m_band=C_M_BAND_FRACTION * c_m[1] * s,
         K_t=scalar("K_t"),
         c_f1=scalar("c_f1"),
         c_f2=scalar("c_f2"),
@@ -378,7 +412,7 @@ def build_params(
         g_cyl=th.g_cyl,
         tau_cyl=th.tau_cyl_s,
         fuel_density=fuel_density_mg_per_mm3,
-        piston_speed_scale=k_v ** (1.0 / 3.0),
+        piston_speed_scale=(k_v * n_cyl_published / n_cyl) ** (1.0 / 3.0),
     ).validated(source)
     if overrides:
         params = params.with_overrides(overrides, source=f"{source}.overrides")
@@ -410,4 +444,5 @@ def params_from_config(engine_cfg: dict, base_dir: str | Path = ".") -> EnginePa
         fuel_density_mg_per_mm3=engine_cfg["fuel_density_mg_per_mm3"],
         overrides=engine_cfg.get("overrides") or None,
         source="config: engine",
+        turbine_efficiency=engine_cfg.get("turbine_efficiency", "smooth"),
     )

@@ -5,6 +5,10 @@ false equilibria through the model's min/max clamps: first the Case I plant is i
 the actuators held (it settles within seconds, the walls being algebraic), then the gas and turbo
 states are polished with scipy's hybrid Powell method on scaled residuals. Case I and Case II
 share every steady state (the wall states equal their algebraic values), so one solver serves both.
+There is no long-settling fallback: the polish either converges to RESIDUAL_TOL or
+SteadyStateError names the point (with the smooth turbine efficiency, c_m is continuous and
+smooth, so an exact equilibrium exists where the published fit's near-step had none; see
+docs/turbine-efficiency-smoothing.md).
 """
 
 from __future__ import annotations
@@ -43,9 +47,8 @@ Z_SCALE = np.array([1e5, 1e5, 0.1, 0.1, 1e4])
 T_SCALE = np.array([0.02, 0.02, 0.05, 0.05, 0.5])
 SETTLE_S = 25.0
 # Scaled residuals are "relative change per characteristic time": 1e-6 is a converged Newton
-# solution; 1e-4 (e.g. dw_t/dt of 2 rad/s^2) is accepted only after long settling at a kink.
+# solution (max |residual| over the five gas and turbo states).
 RESIDUAL_TOL = 1e-6
-KINK_RESIDUAL_TOL = 1e-4
 DEFAULT_GUESS = np.array([1.3e5, 1.5e5, 0.2, 0.12, 9000.0])
 
 
@@ -159,33 +162,22 @@ def equilibrium(
     """Equilibrium for fixed speed [rpm], fuel [mm^3/stroke], EGR [% open], VGT [% closed].
 
     Without ``z_guess`` the plant is first settled by simulation (robust); with a guess (for
-    example a neighbouring equilibrium) only the Newton polish runs.
+    example a neighbouring equilibrium) only the Newton polish runs. Raises SteadyStateError,
+    naming the point, if the polish does not reach RESIDUAL_TOL.
     """
-    if z_guess is None:
+    settled = z_guess is None
+    if settled:
         z_guess = settle_batch(params, [speed_rpm], fuel_mm3, u_egr_pct, u_vgt_pct)[0]
     u_vgt_open = float(vgt_closed_to_open_pct(u_vgt_pct))
     u_delta = fuel_mm3 * params.fuel_density
     z, resid, sol = _polish(params, z_guess, float(speed_rpm), u_delta, float(u_egr_pct),
                             u_vgt_open)
     if not (resid <= RESIDUAL_TOL and np.all(np.isfinite(z))):
-        # Newton stalls where the equilibrium sits on a kink of the turbine-efficiency map
-        # (c_m switches branch near c_m2): settle longer by simulation, which converges there.
-        z = settle_batch(
-            params, [speed_rpm], fuel_mm3, u_egr_pct, u_vgt_pct, duration_s=4 * SETTLE_S, z0=z_guess
-        )[0]
-        z, resid, sol = _polish(params, z, float(speed_rpm), u_delta, float(u_egr_pct),
-                                u_vgt_open)
-        if not resid <= RESIDUAL_TOL:
-            z = settle_batch(
-                params, [speed_rpm], fuel_mm3, u_egr_pct, u_vgt_pct, duration_s=4 * SETTLE_S, z0=z
-            )[0]
-            resid = float(np.max(np.abs(_scaled_residual(
-                z, float(speed_rpm), u_delta, float(u_egr_pct), u_vgt_open, params.to_vector(),
-                np.empty(NY)))))
-    if not (resid <= KINK_RESIDUAL_TOL and np.all(np.isfinite(z))):
+        start = f"the state settled for {SETTLE_S:g} s" if settled else "the given guess"
         raise SteadyStateError(
             f"no equilibrium at {speed_rpm} rpm, {fuel_mm3} mm^3, EGR {u_egr_pct} %, "
-            f"VGT {u_vgt_pct} % closed (residual {resid:.2e}: {sol.message})"
+            f"VGT {u_vgt_pct} % closed from {start} (residual {resid:.2e} > {RESIDUAL_TOL:g}: "
+            f"{sol.message})"
         )
     return _complete(
         params, z, float(speed_rpm), float(fuel_mm3), float(u_egr_pct), u_vgt_open, resid
@@ -239,8 +231,9 @@ def actuators_for_targets(
             [guess.u_egr_pct / 10.0, vgt_closed_to_open_pct(guess.u_vgt_pct) / 10.0],
         ]
     )
-    # Bounded least squares rather than Newton: near the turbine-efficiency kink the map from
-    # actuators to (p_im, x_egr) is nearly singular and an unbounded step leaves the valve range.
+    # Bounded least squares rather than Newton: where the boost authority is weak (low speed,
+    # turbo speed near c_m2) the map from actuators to (p_im, x_egr) is nearly singular and an
+    # unbounded step leaves the valve range.
     lower = np.array([0.5, 0.5, 0.0, 0.0, 0.01, 0.0, 2.0])
     upper = np.array([10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0])
     sol = least_squares(

@@ -84,8 +84,9 @@ class OperatingMaps:
         w = (s - self.speed_grid_rpm[i]) / (self.speed_grid_rpm[i + 1] - self.speed_grid_rpm[i])
         lo = np.take_along_axis(per_speed, i[..., None], axis=-1)[..., 0]
         hi = np.take_along_axis(per_speed, (i + 1)[..., None], axis=-1)[..., 0]
-        # Clipped: the blend of two in-range values can round a hair outside the grid.
-        return np.clip((1 - w) * lo + w * hi, self.fuel_grid_mm3[0], self.fuel_grid_mm3[-1])
+        # lo + w (hi - lo) is exact where both speeds give the same fuel (motoring: the grid's
+        # minimum); clipped, as the blend of two in-range values can round a hair outside.
+        return np.clip(lo + w * (hi - lo), self.fuel_grid_mm3[0], self.fuel_grid_mm3[-1])
 
 
 def cycle_trajectory(maps: OperatingMaps, trace: pd.DataFrame) -> pd.DataFrame:
