@@ -26,6 +26,7 @@ rule all:
         expand(res("cycles/{cycle}.parquet"), cycle=CYCLES),
         res("figures/step_thermal_comparison.png"),
         res("figures/setpoint_maps.png"),
+        res("figures/plant_smoothing.png"),
         expand(res("lpv/model_{model}.parquet"), model=MODELS),
         expand(res("tables/model_validation_{cycle}.csv"), cycle=CYCLES),
         expand(res("figures/model_validation_{cycle}.png"), cycle=CYCLES),

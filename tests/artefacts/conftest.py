@@ -134,6 +134,7 @@ class Study:
     def expected_artefacts(self) -> list[str]:
         """Every artefact the architecture table names for this config (relative paths)."""
         out = ["plant/steady_state.parquet", "plant/step_thermal_comparison.parquet",
+               "plant/turbine_efficiency_comparison.parquet",
                "excitation/case_I.parquet", "excitation/case_II.parquet",
                "tuning/regions.parquet", "tuning/weights.parquet",
                "closed_loop/tip_in_out.parquet", "tables/tip_in_out.csv"]

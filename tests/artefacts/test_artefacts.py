@@ -142,6 +142,7 @@ def check_uniform_time(t, dt: float, where: str, t0: float | None = None) -> Non
 # Output patterns (relative to the results folder) that a test in this module checks.
 CHECKED = [
     r"plant/steady_state\.parquet", r"plant/step_thermal_comparison\.parquet",
+    r"plant/turbine_efficiency_comparison\.parquet",
     r"cycles/[a-z][a-z0-9_]*\.parquet", r"excitation/case_(I|II)\.parquet",
     r"ident/model_[ABC]\.parquet", r"lpv/model_[ABC]\.parquet",
     r"validation/[a-z][a-z0-9_]*\.parquet", r"tables/model_validation_[a-z][a-z0-9_]*\.csv",
@@ -282,6 +283,39 @@ def test_steady_state_physics(study):
     assert (ss.p_em_bar[egr] > ss.p_im_bar[egr]).all(), (
         f"{where}: EGR flow with exhaust pressure below intake pressure")
     assert (ss.maf_kg_s > 0).all() and (ss.turbo_speed_rad_s > 0).all(), where
+
+
+TURBINE_EFFICIENCY_COLUMNS = ["turbine_efficiency", "speed_rpm", "fuel_mm3", "p_im_bar", "x_egr",
+                              "u_egr_pct", "u_vgt_pct", "turbo_speed_rad_s", "solver_residual",
+                              "in_band", "dp_im_du_vgt_bar_per_pct"]
+
+
+def test_steady_state_solved_without_fallback(study):
+    """Every set-point equilibrium is a converged Newton solution (the solver has no
+    long-settling fallback any more, docs/turbine-efficiency-smoothing.md)."""
+    ss = steady(study)
+    where = "plant/steady_state.parquet"
+    check_columns(ss, ["solver_residual"], where)
+    bad = ss.loc[ss.solver_residual > 1e-6, ["speed_rpm", "fuel_mm3", "solver_residual"]]
+    assert bad.empty, f"{where}: residual above 1e-6 at\n{bad}"
+
+
+def test_turbine_efficiency_comparison(study):
+    df = study.parquet("plant/turbine_efficiency_comparison.parquet")
+    where = "plant/turbine_efficiency_comparison.parquet"
+    check_columns(df, TURBINE_EFFICIENCY_COLUMNS, where)
+    check_finite(df, where)
+    assert set(df.turbine_efficiency) == {"published", "smooth"}, where
+    for mode, d in df.groupby("turbine_efficiency"):
+        check_nodes(d, study, f"{where} ({mode})")
+        assert (d.solver_residual <= 1e-6).all(), f"{where} ({mode}): residual above 1e-6"
+        # closing the VGT raises boost everywhere (a gain of the wrong sign is a false
+        # equilibrium)
+        assert (d.dp_im_du_vgt_bar_per_pct > 0).all(), f"{where} ({mode}): gain <= 0"
+    # the plant's own mode reproduces the steady-state table
+    mode = study.config["engine"]["turbine_efficiency"]
+    own = df[df.turbine_efficiency == mode].reset_index(drop=True)
+    assert np.allclose(own.p_im_bar, steady(study).p_im_bar, atol=1e-6), where
 
 
 STEP_COLUMNS = ["t_s", "case", "speed_rpm", "fuel_mm3", "u_egr_pct", "u_vgt_pct", "p_im_bar",

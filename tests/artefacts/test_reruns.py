@@ -27,7 +27,8 @@ pytestmark = pytest.mark.artefacts
 # Everything that does not depend on the MPC or its tuning: plant maps, cycles, excitation,
 # identification, LPV tables, open-loop validation, regions and their figures.
 UPSTREAM = {"steady_state", "cycle", "step_comparison", "figure_step_comparison",
-            "figure_setpoint_maps", "excitation", "identify", "lpv", "validate",
+            "figure_setpoint_maps", "turbine_efficiency_comparison", "figure_plant_smoothing",
+            "excitation", "identify", "lpv", "validate",
             "figure_ident_point", "figure_validation", "regions", "figure_regions"}
 # What an MPC change must reach: tuning, closed loop, its tables and figures.
 MPC_STAGE = {"tune_pair", "tuning_weights", "figure_tuning_example", "closed_loop",

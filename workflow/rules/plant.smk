@@ -22,6 +22,27 @@ rule steady_state:
         "../scripts/plant_steady_state.py"
 
 
+rule turbine_efficiency_comparison:
+    input:
+        parameters=config["engine"]["parameters_file"],
+    output:
+        res("plant/turbine_efficiency_comparison.parquet"),
+    params:
+        engine=config["engine"],
+        grid=config["grid"],
+        setpoints=config["setpoints"],
+    threads: 2
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    log:
+        res("logs/plant/turbine_efficiency_comparison.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/plant_turbine_efficiency.py"
+
+
 rule cycle:
     input:
         table=lambda wc: config["cycles"][wc.cycle]["file"],
@@ -93,3 +114,19 @@ rule figure_setpoint_maps:
         "../envs/airpath.yaml"
     script:
         "../scripts/figure_setpoint_maps.py"
+
+
+rule figure_plant_smoothing:
+    input:
+        res("plant/turbine_efficiency_comparison.parquet"),
+    output:
+        png=res("figures/plant_smoothing.png"),
+        pdf=res("figures/plant_smoothing.pdf"),
+    params:
+        engine=config["engine"],
+    log:
+        res("logs/figures/plant_smoothing.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/figure_plant_smoothing.py"

@@ -14,6 +14,7 @@ rule report:
         figures=[
             res("figures/step_thermal_comparison.png"),
             res("figures/setpoint_maps.png"),
+            res("figures/plant_smoothing.png"),
             res("figures/ident_validation_point.png"),
             res("figures/tuning_regions.png"),
             res("figures/tuning_example.png"),

@@ -44,6 +44,8 @@ FIGURE_CAPTIONS = (
     (r"step_thermal_comparison", "Case I (steady-state walls) vs Case II (transient walls) step "
                                  "response (the study's Figs. 2-3)"),
     (r"setpoint_maps", "Set-point and feed-forward maps over the operating grid"),
+    (r"plant_smoothing", "Turbine efficiency near c_m2, published fit vs smooth: c_m, turbo "
+                         "speed, p_im and the VGT-to-p_im gain over the grid"),
     (r"ident_validation_point", "Per-point identification validation, Models A and C "
                                 "(the study's Figs. 4-5)"),
     (r"model_validation_(\w+)", "Open-loop validation of the LPV models over the {0} "

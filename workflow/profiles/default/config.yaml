@@ -13,6 +13,7 @@ latency-wait: 5          # seconds to wait for an output on a slow (network) fil
 # small, at most what the smallest declaring rule asks for. The rules that do the work declare
 # their own (workflow/rules/*.smk, `resources:`):
 #   steady_state 2000 MB / 20 min (2 threads)   excitation 4000 MB / 30 min (2 threads)
+#   turbine_efficiency_comparison 2000 MB / 10 min (2 threads)
 #   identify 4000 MB / 20 min   validate 2000 MB / 20 min   cycle, step_comparison 1000 MB / 10 min
 #   tune_pair 1500 MB / 30 min  tune_pi 1000 MB / 20 min
 #   closed_loop, robustness_sample 1500 MB / 30 min
