@@ -31,6 +31,7 @@ rule all:
         expand(res("tables/model_validation_{cycle}.csv"), cycle=CYCLES),
         expand(res("figures/model_validation_{cycle}.png"), cycle=CYCLES),
         res("figures/ident_validation_point.png"),
+        res("figures/ident_ahead_prediction.png"),
         res("tuning/weights.parquet"),
         res("figures/tuning_regions.png"),
         res("figures/tuning_example.png"),

@@ -36,7 +36,13 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from airpath.lpv import LPVModel
-from airpath.mpc import MPCConfig, MPCWeights, RateBasedMPC, terminal_cost_reference
+from airpath.mpc import (
+    MODEL_STRUCTURE,
+    MPCConfig,
+    MPCWeights,
+    RateBasedMPC,
+    terminal_cost_reference,
+)
 from airpath.mpc.model import augmented_model, extended_weights
 from airpath.mpc.synthetic import synthetic_lpv
 
@@ -458,7 +464,7 @@ def main(argv=None):
         import pandas as pd
 
         lpv = LPVModel.from_table(pd.read_parquet(args.lpv), name=os.path.basename(args.lpv),
-                                  source=args.lpv)
+                                  source=args.lpv, structure=MODEL_STRUCTURE)
     else:
         lpv = synthetic_lpv(11, 9, n_inputs=2, seed=args.seed)
     speed, fuel, offsets = scenario(lpv, args.steps, args.seed)

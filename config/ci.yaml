@@ -40,6 +40,7 @@ validation:
 
 figures:
   ident_point: {speed_rpm: 1600, fuel_mm3: 50}
+  ahead_points: [{speed_rpm: 800, fuel_mm3: 10}, {speed_rpm: 2400, fuel_mm3: 90}]
 
 tuning:
   desired:

@@ -86,6 +86,14 @@ ident:
   refine: auto                 # off | on | auto (keep free-run refinement if validation improves)
   arx_backend: sysidentpy      # sysidentpy (cross-checked against lstsq) | lstsq
   max_nfev: 100
+  structure: delayed           # structure of record: delayed | first_order (the study's); both
+                               # are identified and validated, controllers use first_order
+                               # until the delay-aware MPC (docs/model-structure.md)
+  max_delay_samples: 5         # delayed structure search: per input a delay 0..5 samples,
+  max_taps: 2                  #   1..2 taps, and 1..2 state lags
+  max_state_lags: 2
+  ridge_lambdas: [0.0, 0.001, 0.01, 0.1, 1.0]  # ridge toward the grid neighbours' estimate
+  ridge_margin: 0.01           # keep a ridge only if it lowers the validation error > 1 %
 
 validation:                    # open loop over each cycle (the study's Table I)
   perturbation_fraction: 0.05  # +-5 % random perturbation of EGR and VGT at every step
@@ -94,6 +102,8 @@ validation:                    # open loop over each cycle (the study's Table I)
 
 figures:
   ident_point: {speed_rpm: 2000, fuel_mm3: 60}   # per-point validation figure (Models A, C)
+  ahead_model: B                                # 1 s-ahead predictions of both structures
+  ahead_points: [{speed_rpm: 1200, fuel_mm3: 20}, {speed_rpm: 2400, fuel_mm3: 80}]
 
 mpc:                           # the study's rate-based MPC (Section III)
   horizon: 50                  # N, steps of dt_s

@@ -185,7 +185,7 @@ def test_unstable_fit_raises_naming_the_point():
 
 
 def _fake_refine(A, B):
-    def fake(A0, B0, dx, du, scale=None, max_nfev=100):
+    def fake(A0, B0, dx, du, scale=None, max_nfev=100, **kw):
         return RefineResult(
             A=A, B=B, cost_initial=1.0, cost_final=0.5, nfev=3, success=True, message="fake"
         )

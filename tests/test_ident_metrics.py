@@ -41,7 +41,50 @@ def test_point_errors_match_hand_recursion():
     assert got["train_onestep_mae_x_egr"] == pytest.approx(exp_one[1], rel=1e-12)
     assert got["train_freerun_mae_p_im_bar"] == pytest.approx(exp_free[0], rel=1e-12)
     assert got["train_freerun_mae_x_egr"] == pytest.approx(exp_free[1], rel=1e-12)
-    assert len(got) == 4
+    # 50 steps ahead in the MPC's rate form: x_{j+1} = x_j + A (x_j - x_{j-1}) + B (u_j - u_{j-1})
+    err = []
+    for k in range(1, n - 50):
+        xp, xc = x[k - 1].copy(), x[k].copy()
+        for j in range(50):
+            xn = xc + A @ (xc - xp) + B @ (u[k + j] - u[k + j - 1])
+            xp, xc = xc, xn
+        err.append(np.abs(xc - x[k + 50]))
+    exp_h50 = np.mean(err, axis=0)
+    assert got["train_h50_mae_p_im_bar"] == pytest.approx(exp_h50[0], rel=1e-10)
+    assert got["train_h50_mae_x_egr"] == pytest.approx(exp_h50[1], rel=1e-10)
+    assert len(got) == 6
+
+
+def test_point_errors_of_a_delayed_model_match_hand_recursion():
+    from airpath.structure import ModelStructure
+
+    rng = np.random.default_rng(3)
+    n = 200
+    st = ModelStructure("delayed", 2, (3, 1), (2, 1))
+    A = np.array([[[0.8, 0.02], [-0.1, 0.6]], [[0.1, 0.0], [0.05, 0.1]]])
+    B = rng.normal(size=(2, st.n_regressors)) * 0.01
+    x_ss, u_ss = np.array([1.5, 0.2]), np.array([20.0, 60.0])
+    x = x_ss + rng.normal(size=(n, 2)) * [0.05, 0.01]
+    u = u_ss + rng.normal(size=(n, 2))
+    du = u - u_ss
+    h = st.history  # max(na, 3 + 2) = 5
+
+    def step(d, k):  # x_{k+1} - x_ss from deviations d (list-like by index) and inputs
+        return (A[0] @ d[k] + A[1] @ d[k - 1] + B[:, 0] * du[k - 3, 0] + B[:, 1] * du[k - 4, 0]
+                + B[:, 2] * du[k - 1, 1])
+
+    dx = x - x_ss
+    free = dx.copy()
+    one = dx.copy()
+    for k in range(h - 1, n - 1):
+        one[k + 1] = step(dx, k)
+        free[k + 1] = step(free, k)
+    got = point_errors(A, B, x_ss, u_ss, x, u, structure=st)
+    assert h == 5
+    np.testing.assert_allclose([got["onestep_mae_p_im_bar"], got["onestep_mae_x_egr"]],
+                               np.abs(one[h:] - dx[h:]).mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose([got["freerun_mae_p_im_bar"], got["freerun_mae_x_egr"]],
+                               np.abs(free[h:] - dx[h:]).mean(axis=0), rtol=1e-12)
 
 
 def test_error_table_statistics_and_changes():

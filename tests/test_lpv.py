@@ -88,9 +88,8 @@ def test_clamped_outside_grid():
 def test_table_round_trip_any_row_order(m):
     model = make_model(m, seed=5)
     df = model.to_table()
-    assert list(df.columns) == ["speed_rpm", "fuel_mm3"] + coefficient_columns(
-        m
-    ) + steady_state_columns(m)
+    head = ["speed_rpm", "fuel_mm3", "structure", "structure_spec"]
+    assert list(df.columns) == head + coefficient_columns(m) + steady_state_columns(m)
     assert len(df) == SPEED.size * FUEL.size
     shuffled = df.sample(frac=1.0, random_state=0).reset_index(drop=True)
     back = LPVModel.from_table(shuffled, name="back")

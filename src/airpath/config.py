@@ -68,9 +68,15 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
     w = config["validation"]["window_s"]
     if w[0] >= w[1]:
         raise InputError(source, "validation.window_s", "[start, end] with start < end", w)
-    pt = config["figures"]["ident_point"]
-    if pt["speed_rpm"] not in grid["speed_rpm"] or pt["fuel_mm3"] not in grid["fuel_mm3"]:
-        raise InputError(source, "figures.ident_point", "a node of the grid", pt)
+    fig = config["figures"]
+    for field, pt in [("figures.ident_point", fig["ident_point"])] + [
+            (f"figures.ahead_points[{i}]", p) for i, p in enumerate(fig["ahead_points"])]:
+        if pt["speed_rpm"] not in grid["speed_rpm"] or pt["fuel_mm3"] not in grid["fuel_mm3"]:
+            raise InputError(source, field, "a node of the grid", pt)
+    lams = config["ident"].get("ridge_lambdas", [0.0])
+    if lams[0] != 0:
+        raise InputError(source, "ident.ridge_lambdas[0]", "0 (plain least squares first)",
+                         lams[0])
     mpc = config["mpc"]
     if abs(mpc["dt_s"] - config["numerics"]["dt_control_s"]) > 1e-12:
         raise InputError(source, "mpc.dt_s", "the controller period numerics.dt_control_s "

@@ -38,6 +38,10 @@ TUNING_METRIC = re.compile(r"^(t90|overshoot|sse)_|^(objective|tracking_error|vi
                            r"start_objective|start_spec_met|points)$")
 TUNING_TABLE = re.compile(r"^tuning/(pairs/|pi/|weights\.parquet|pi_gains\.parquet)|"
                           r"^tables/tuning_")
+# Identification tables: the refined estimate's score is not computed (NaN) where the
+# refinement is off or its result was unstable (column refinement says which).
+IDENT_TABLE = re.compile(r"^ident/model_[ABC]\.parquet$")
+NOT_COMPUTED = re.compile(r"^freerun_score_refined$")
 # Tip-in/out table: a response time is inf when the output did not reach 90 % of its step
 # within t_after_s (never NaN).
 TIP_TABLE = "tables/tip_in_out.csv"
@@ -122,8 +126,12 @@ def at_node(table: pd.DataFrame, speed: float, fuel: float) -> pd.Series | None:
 
 
 def spectral_radius(row: pd.Series) -> float:
-    a = np.array([[row.A_11, row.A_12], [row.A_21, row.A_22]], dtype=float)
-    return float(np.max(np.abs(np.linalg.eigvals(a))))
+    """|eig| of the companion matrix [[A_1, A_2], [I, 0]] (A_2 = 0 for one state lag)."""
+    a1 = np.array([[row.A_11, row.A_12], [row.A_21, row.A_22]], dtype=float)
+    a2 = np.array([[row.get("A2_11", 0.0), row.get("A2_12", 0.0)],
+                   [row.get("A2_21", 0.0), row.get("A2_22", 0.0)]], dtype=float)
+    comp = np.block([[a1, a2], [np.eye(2), np.zeros((2, 2))]])
+    return float(np.max(np.abs(np.linalg.eigvals(comp))))
 
 
 def check_uniform_time(t, dt: float, where: str, t0: float | None = None) -> None:
@@ -195,7 +203,8 @@ def test_units_in_every_column_name(study, dag):
 def test_no_nan_in_any_table(study, dag):
     bad = {}
     for rel in dag_tables(study, dag):
-        allow = TUNING_METRIC if TUNING_TABLE.match(rel) else None
+        allow = TUNING_METRIC if TUNING_TABLE.match(rel) else (
+            NOT_COMPUTED if IDENT_TABLE.match(rel) else None)
         allow_inf = NOT_REACHED if rel == TIP_TABLE else None
         cols = bad_values(read_any(study.require(rel)), allow, allow_inf)
         if cols:
@@ -472,24 +481,40 @@ def model_entries(model: str) -> list[str]:
     return ["A_11", "A_12", "A_21", "A_22", *b]
 
 
-IDENT_COLUMNS = ["speed_rpm", "fuel_mm3", "x_ss_p_im_bar", "x_ss_x_egr", "u_ss_egr_pct",
-                 "u_ss_vgt_pct", "onestep_mae_p_im_bar", "onestep_mae_x_egr",
-                 "freerun_mae_p_im_bar", "freerun_mae_x_egr", "spectral_radius", "n_train",
-                 "n_val"]
+IDENT_COLUMNS = ["speed_rpm", "fuel_mm3", "structure", "structure_spec", "x_ss_p_im_bar",
+                 "x_ss_x_egr", "u_ss_egr_pct", "u_ss_vgt_pct", "onestep_mae_p_im_bar",
+                 "onestep_mae_x_egr", "freerun_mae_p_im_bar", "freerun_mae_x_egr",
+                 "h50_mae_p_im_bar", "h50_mae_x_egr", "spectral_radius", "ridge_lambda",
+                 "regressor_condition", "n_train", "n_val"]
+STRUCTURES = ("delayed", "first_order")
+
+
+def check_structures(df: pd.DataFrame, study, where: str) -> None:
+    """Both structures, each on every node, with one spec each; first order is the study's."""
+    assert sorted(df.structure.unique()) == list(STRUCTURES), f"{where}: structures"
+    for st, g in df.groupby("structure"):
+        check_nodes(g, study, f"{where} [{st}]")
+        assert g.structure_spec.nunique() == 1, f"{where}: several specs for {st}"
+    spec = df[df.structure == "first_order"].structure_spec.iloc[0]
+    assert re.fullmatch(r"na1(_[a-z]+d0t1)+", spec), f"{where}: first order is {spec}"
 
 
 def test_ident_model(study, model):
     df = study.parquet(f"ident/model_{model}.parquet")
     where = f"ident/model_{model}.parquet"
     check_columns(df, IDENT_COLUMNS + model_entries(model), where)
-    check_nodes(df, study, where)
-    check_finite(df, where)
+    check_structures(df, study, where)
+    check_finite(df.drop(columns="freerun_score_refined"), where)
+    missing = df.freerun_score_refined.isna()
+    assert df.refinement[missing].isin(["off", "unstable"]).all(), (
+        f"{where}: refined score missing although the refinement was scored")
+    assert (df.ridge_lambda >= 0).all() and (df.regressor_condition >= 1).all(), where
     assert (df.spectral_radius < 1.0).all(), (
         f"{where}: unstable A (spectral radius {df.spectral_radius.max():.6f})")
     rho = df.apply(spectral_radius, axis=1)
     assert np.allclose(rho, df.spectral_radius, atol=1e-9), f"{where}: spectral_radius != |eig A|"
     for c in ("onestep_mae_p_im_bar", "onestep_mae_x_egr", "freerun_mae_p_im_bar",
-              "freerun_mae_x_egr"):
+              "freerun_mae_x_egr", "h50_mae_p_im_bar", "h50_mae_x_egr"):
         assert (df[c] >= 0).all(), f"{where}: negative {c}"
     assert (df.freerun_mae_p_im_bar < 0.25 * df.x_ss_p_im_bar).all(), (
         f"{where}: free-run p_im error above 25 % of the boost")
@@ -506,15 +531,17 @@ def test_ident_model(study, model):
 def test_lpv_model(study, model):
     df = study.parquet(f"lpv/model_{model}.parquet")
     where = f"lpv/model_{model}.parquet"
-    cols = ["speed_rpm", "fuel_mm3", *model_entries(model), "x_ss_p_im_bar", "x_ss_x_egr",
-            "u_ss_egr_pct", "u_ss_vgt_pct", "spectral_radius"]
+    cols = ["speed_rpm", "fuel_mm3", "structure", *model_entries(model), "x_ss_p_im_bar",
+            "x_ss_x_egr", "u_ss_egr_pct", "u_ss_vgt_pct", "spectral_radius"]
     check_columns(df, cols, where)
-    check_nodes(df, study, where)
+    check_structures(df, study, where)
     check_finite(df, where)
     assert (df.spectral_radius < 1.0).all(), f"{where}: unstable node"
     ident = study.parquet(f"ident/model_{model}.parquet")
-    m = df.merge(ident, on=["speed_rpm", "fuel_mm3"], suffixes=("", "_ident"))
-    for c in cols[2:]:
+    coef = [c for c in df.columns if re.fullmatch(r"(A\d?|B)_\d\d(_lag\d+)?", c)]
+    cols = cols[:3] + sorted(set(coef) | set(cols[3:]))
+    m = df.merge(ident, on=["speed_rpm", "fuel_mm3", "structure"], suffixes=("", "_ident"))
+    for c in cols[3:]:
         assert np.allclose(m[c], m[f"{c}_ident"], rtol=1e-12, atol=1e-15), (
             f"{where}: {c} differs from ident/model_{model}.parquet")
 
@@ -524,7 +551,7 @@ def test_validation_series(study, cycle):
     where = f"validation/{cycle}.parquet"
     val = study.config["validation"]
     cols = ["t_s", "speed_rpm", "fuel_mm3", "u_egr_pct", "u_vgt_pct", "p_im_bar", "x_egr"]
-    cols += [f"{s}_{m}" for m in MODELS for s in ("p_im_bar", "x_egr")]
+    cols += [f"{s}_{m}_{st}" for m in MODELS for s in ("p_im_bar", "x_egr") for st in STRUCTURES]
     check_columns(df, cols, where)
     check_finite(df, where)
     n = study.window_samples(cycle, val["window_s"])
@@ -543,12 +570,16 @@ def test_validation_series(study, cycle):
         check_within(df[f"u_{u}_pct"], 0.0, 100.0, f"{where} u_{u}_pct")
     check_within(df.p_im_bar, 0.8, 5.0, f"{where} p_im_bar")
     for m in MODELS:
-        assert np.isclose(df[f"p_im_bar_{m}"].iloc[0], df.p_im_bar.iloc[0], rtol=1e-6), (
-            f"{where}: model {m} does not start at the plant state")
+        for st in STRUCTURES:
+            assert np.isclose(df[f"p_im_bar_{m}_{st}"].iloc[0], df.p_im_bar.iloc[0],
+                              rtol=1e-6), f"{where}: model {m} ({st}) does not start at the plant"
 
 
 VALIDATION_TABLE_COLUMNS = ["cycle", "model", "mean_abs_err_p_im_bar", "mean_abs_err_x_egr",
                             "std_abs_err_p_im_bar", "std_abs_err_x_egr"]
+VALIDATION_H50_COLUMNS = ["mean_abs_err_p_im_bar_h50", "mean_abs_err_x_egr_h50"]
+FREERUN_RANGE_COLUMNS = ["freerun_min_p_im_bar", "freerun_max_p_im_bar", "freerun_min_x_egr",
+                         "freerun_max_x_egr"]
 CHANGE_COLUMNS = ["change_mean_abs_err_p_im_pct", "change_mean_abs_err_x_egr_pct",
                   "change_std_abs_err_p_im_pct", "change_std_abs_err_x_egr_pct"]
 
@@ -567,19 +598,26 @@ def check_changes(t: pd.DataFrame, key: str, ref: str, where: str) -> None:
 def test_model_validation_table(study, cycle):
     t = study.csv(f"tables/model_validation_{cycle}.csv")
     where = f"tables/model_validation_{cycle}.csv"
-    check_columns(t, VALIDATION_TABLE_COLUMNS + CHANGE_COLUMNS, where)
+    check_columns(t, ["structure"] + VALIDATION_TABLE_COLUMNS + CHANGE_COLUMNS
+                  + VALIDATION_H50_COLUMNS + FREERUN_RANGE_COLUMNS, where)
     check_finite(t, where)
-    check_rows(t, 3, where)
-    assert sorted(t.model) == list(MODELS), f"{where}: models {list(t.model)}"
+    check_rows(t, 3 * len(STRUCTURES), where)
+    record = study.config["ident"]["structure"]
+    assert t.structure.iloc[0] == record, f"{where}: the structure of record is not first"
+    for st, g in t.groupby("structure"):
+        assert sorted(g.model) == list(MODELS), f"{where}: models {list(g.model)} ({st})"
+        check_changes(g, "model", "A", f"{where} [{st}]")
     assert (t.cycle == cycle).all(), where
-    for c in VALIDATION_TABLE_COLUMNS[2:]:
+    for c in VALIDATION_TABLE_COLUMNS[2:] + VALIDATION_H50_COLUMNS:
         assert (t[c] >= 0).all(), f"{where}: negative {c}"
-    check_changes(t, "model", "A", where)
     # The table is the statistics of the series it was computed from.
     series = study.parquet(f"validation/{cycle}.parquet")
     for _, row in t.iterrows():
         for s in ("p_im_bar", "x_egr"):
-            e = np.abs(series[f"{s}_{row.model}"] - series[s])
+            pred = series[f"{s}_{row.model}_{row.structure}"]
+            assert np.isclose(row[f"freerun_min_{s}"], pred.min()), (where, row.model, s)
+            assert np.isclose(row[f"freerun_max_{s}"], pred.max()), (where, row.model, s)
+            e = np.abs(pred - series[s])
             assert np.isclose(row[f"mean_abs_err_{s}"], e.mean(), rtol=1e-4), (where, row.model, s)
             assert np.isclose(row[f"std_abs_err_{s}"], e.std(ddof=1), rtol=1e-4), (where, row.model)
 
@@ -965,6 +1003,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 def expected_figures(study) -> list[str]:
     names = ["step_thermal_comparison", "setpoint_maps", "ident_validation_point",
+             "ident_ahead_prediction",
              "tuning_regions", "tuning_example", "tip_in_out"]
     for c in study.cycles:
         names += [f"model_validation_{c}", f"closed_loop_{c}"]

@@ -78,6 +78,8 @@ rule validate:
         engine=config["engine"],
         numerics=config["numerics"],
         validation=config["validation"],
+        structure=config["ident"]["structure"],
+        models=MODELS,
     resources:
         mem_mb=2000,
         runtime=20,
@@ -99,6 +101,7 @@ rule figure_ident_point:
         pdf=res("figures/ident_validation_point.pdf"),
     params:
         point=config["figures"]["ident_point"],
+        structure=config["ident"]["structure"],
     log:
         res("logs/figures/ident_validation_point.log"),
     conda:
@@ -107,12 +110,33 @@ rule figure_ident_point:
         "../scripts/figure_ident_point.py"
 
 
+rule figure_ahead_prediction:
+    input:
+        excitation=lambda wc: res(
+            f"excitation/case_{MODEL_CASE[config['figures']['ahead_model']]}.parquet"),
+        model=res(f"ident/model_{config['figures']['ahead_model']}.parquet"),
+    output:
+        png=res("figures/ident_ahead_prediction.png"),
+        pdf=res("figures/ident_ahead_prediction.pdf"),
+    params:
+        model=config["figures"]["ahead_model"],
+        points=config["figures"]["ahead_points"],
+    log:
+        res("logs/figures/ident_ahead_prediction.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/figure_ahead_prediction.py"
+
+
 rule figure_validation:
     input:
         res("validation/{cycle}.parquet"),
     output:
         png=res("figures/model_validation_{cycle}.png"),
         pdf=res("figures/model_validation_{cycle}.pdf"),
+    params:
+        structure=config["ident"]["structure"],
     log:
         res("logs/figures/model_validation_{cycle}.log"),
     conda:

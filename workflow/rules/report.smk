@@ -16,6 +16,7 @@ rule report:
             res("figures/setpoint_maps.png"),
             res("figures/plant_smoothing.png"),
             res("figures/ident_validation_point.png"),
+            res("figures/ident_ahead_prediction.png"),
             res("figures/tuning_regions.png"),
             res("figures/tuning_example.png"),
             res("figures/tip_in_out.png"),

@@ -11,6 +11,13 @@ definitions:
   fraction: {type: number, minimum: 0, maximum: 1}
   percent: {type: number, minimum: 0, maximum: 100}
   seed: {type: integer, minimum: 0}
+  grid_point:
+    type: object
+    additionalProperties: false
+    required: [speed_rpm, fuel_mm3]
+    properties:
+      speed_rpm: {$ref: "#/definitions/positive"}
+      fuel_mm3: {$ref: "#/definitions/positive"}
   grid:
     type: array
     items: {type: number, exclusiveMinimum: 0}
@@ -160,6 +167,15 @@ properties:
       refine: {enum: ["off", "on", "auto"]}
       arx_backend: {enum: [sysidentpy, lstsq]}
       max_nfev: {type: integer, minimum: 1}
+      structure: {enum: [delayed, first_order]}
+      max_delay_samples: {type: integer, minimum: 0, maximum: 20}
+      max_taps: {type: integer, minimum: 1, maximum: 4}
+      max_state_lags: {type: integer, minimum: 1, maximum: 3}
+      ridge_lambdas:
+        type: array
+        minItems: 1
+        items: {$ref: "#/definitions/nonnegative"}
+      ridge_margin: {type: number, minimum: 0, exclusiveMaximum: 1}
   validation:
     type: object
     additionalProperties: false
@@ -175,15 +191,15 @@ properties:
   figures:
     type: object
     additionalProperties: false
-    required: [ident_point]
+    required: [ident_point, ahead_model, ahead_points]
     properties:
-      ident_point:
-        type: object
-        additionalProperties: false
-        required: [speed_rpm, fuel_mm3]
-        properties:
-          speed_rpm: {$ref: "#/definitions/positive"}
-          fuel_mm3: {$ref: "#/definitions/positive"}
+      ident_point: {$ref: "#/definitions/grid_point"}
+      ahead_model: {enum: [A, B, C]}
+      ahead_points:
+        type: array
+        minItems: 1
+        maxItems: 4
+        items: {$ref: "#/definitions/grid_point"}
   mpc:
     type: object
     additionalProperties: false

@@ -9,7 +9,8 @@ def main(log, smk):
     pt = smk.params.point
     models = {p.split("model_")[-1][0]: read_parquet(p) for p in smk.input.models}
     ident_point_figure({"A": read_parquet(smk.input.case_I), "C": read_parquet(smk.input.case_II)},
-                       models, pt["speed_rpm"], pt["fuel_mm3"], smk.output[0])
+                       models, pt["speed_rpm"], pt["fuel_mm3"], smk.output[0],
+                       smk.params.structure)
 
 
 run_logged("figure_ident_point", snakemake.log[0], main, snakemake)

@@ -6,7 +6,8 @@ from airpath.report.ident_figures import cycle_validation_figure
 
 
 def main(log, smk):
-    cycle_validation_figure(read_parquet(smk.input[0]), smk.wildcards.cycle, smk.output[0])
+    cycle_validation_figure(read_parquet(smk.input[0]), smk.wildcards.cycle, smk.output[0],
+                            smk.params.structure)
 
 
 run_logged("figure_validation", snakemake.log[0], main, snakemake)

@@ -1,4 +1,5 @@
-"""Rule identify: per-point model A, B or C from the excitation data of its case."""
+"""Rule identify: per-point models A, B or C from the excitation data of its case, in the study's
+first-order structure and the delayed structure chosen on the validation data."""
 
 from airpath.ident.experiments import identify_grid
 from airpath.ident.point import IdentConfig
@@ -12,14 +13,18 @@ def main(log, smk):
                                                "u_egr_pct", "u_vgt_pct", "fuel_mm3"])
     steady = read_parquet(smk.input.steady_state)
     cfg = IdentConfig.from_mapping(smk.params.ident, source="config: ident")
-    rows = identify_grid(data, steady, model, cfg, progress=Progress(log, f"model {model}"))
-    log.info("model %s: spectral radius max %.4f; estimator %s; validation free-run MAE p_im "
-             "mean %.4f bar, x_egr mean %.4f; fit time %.1f s total", model,
-             rows.spectral_radius.max(), rows.estimator.value_counts().to_dict(),
-             rows.freerun_mae_p_im_bar.mean(), rows.freerun_mae_x_egr.mean(),
-             rows.fit_time_s.sum())
+    rows = identify_grid(data, steady, model, cfg, progress=Progress(log, f"model {model}"),
+                         log=log.info)
+    for structure, g in rows.groupby("structure", sort=False):
+        log.info("model %s, %s (%s): spectral radius max %.4f; estimator %s; ridge %s; "
+                 "validation MAE p_im free run %.4f / 50 steps %.4f bar, x_egr %.4f / %.4f; "
+                 "fit time %.1f s", model, structure, g.structure_spec.iloc[0],
+                 g.spectral_radius.max(), g.estimator.value_counts().to_dict(),
+                 g.ridge_lambda.value_counts().to_dict(), g.freerun_mae_p_im_bar.mean(),
+                 g.h50_mae_p_im_bar.mean(), g.freerun_mae_x_egr.mean(), g.h50_mae_x_egr.mean(),
+                 g.fit_time_s.sum())
     write_parquet(rows, smk.output[0], metadata={
-        "model": model,
+        "model": model, "structure_of_record": cfg.structure,
         "units": "x = (p_im bar, x_egr -); u = (EGR % open, VGT % closed[, fuel mm^3/stroke])"})
 
 

@@ -1,12 +1,14 @@
 """ARX (equation-error) least-squares estimate of A and B from deviation data.
 
-Per state i the MISO regression is
+Per state i the MISO regression of the model structure (``airpath.structure``) is
 
-    dx_i[k+1] = A_ii dx_i[k] + A_ij dx_j[k] + sum_q B_iq du_q[k]        (no constant term)
+    dx_i[k+1] = sum_a A_a[i, :] dx[k+1-a] + sum_(q,l) b_iql du_q[k-l]     (no constant term)
 
-Two implementations that must agree: ``fit_arx_lstsq`` (numpy.linalg.lstsq on the stacked
+(first order: dx_i[k+1] = A_ii dx_i[k] + A_ij dx_j[k] + sum_q B_iq du_q[k]). Two
+implementations that must agree: ``fit_arx_lstsq`` (numpy.linalg.lstsq on the stacked
 regressors) and ``fit_arx_sysidentpy`` (sysidentpy FROLS, one MISO model per state, degree-1
-polynomial basis, ylag=1, xlag=1 for every exogenous input, LeastSquares estimator).
+polynomial basis, ylag = na and the structure's input lags, LeastSquares estimator).
+``fit_arx_ridge`` adds a Tikhonov pull toward a prior where the data do not pin a coefficient.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from functools import cache
 import numpy as np
 
 from airpath.errors import InputError
+from airpath.structure import ModelStructure
 
 
 class IdentificationError(InputError):
@@ -26,20 +29,35 @@ class IdentificationError(InputError):
     """
 
 
-def regressors(dx: np.ndarray, du: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Regressor matrix Phi (n-1, nx+m) = [dx_k, du_k] and targets Y (n-1, nx) = dx_{k+1}."""
-    return np.hstack([dx[:-1], du[:-1]]), dx[1:]
+def _structure(du, structure: ModelStructure | None) -> ModelStructure:
+    return structure or ModelStructure.first_order(np.asarray(du).shape[1])
 
 
-def check_excitation(dx, du, source: str, cond_max: float = 1e8) -> float:
+def regressors(dx: np.ndarray, du: np.ndarray,
+               structure: ModelStructure | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Regressor matrix Phi and targets Y = dx_{k+1} (first order: Phi = [dx_k, du_k])."""
+    return _structure(du, structure).regressors(dx, du)
+
+
+def _shaped(theta_rows: np.ndarray, structure: ModelStructure | None, nx: int):
+    """Rows per state -> (A, B): A (nx, nx) without a structure, else A_lags (na, nx, nx)."""
+    if structure is None:
+        return theta_rows[:, :nx].copy(), theta_rows[:, nx:].copy()
+    return structure.split_theta(theta_rows, nx)
+
+
+def check_excitation(dx, du, source: str, cond_max: float = 1e8,
+                     structure: ModelStructure | None = None) -> float:
     """Raise IdentificationError if a regressor is constant-zero or the regressors are
     (numerically) collinear; returns the condition number of the column-normalised Phi.
 
     Why: an input clipped at its bound for the whole series, or a state that never moves,
     makes A/B unidentifiable; lstsq would silently return a minimum-norm answer.
     """
-    phi, _ = regressors(dx, du)
-    names = [f"dx_{k}" for k in range(dx.shape[1])] + [f"du_{k}" for k in range(du.shape[1])]
+    st = _structure(du, structure)
+    phi, _ = st.regressors(dx, du)
+    names = [f"dx_{k}_lag{a + 1}" for a in range(st.na) for k in range(dx.shape[1])]
+    names += [f"du_{q}_lag{lag}" for q, lag in st.input_lags]
     norms = np.linalg.norm(phi, axis=0)
     for name, nrm in zip(names, norms, strict=True):
         if not nrm > 0.0:
@@ -56,15 +74,43 @@ def check_excitation(dx, du, source: str, cond_max: float = 1e8) -> float:
     return cond
 
 
-def fit_arx_lstsq(dx: np.ndarray, du: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def fit_arx_lstsq(dx: np.ndarray, du: np.ndarray, structure: ModelStructure | None = None):
     """Plain least squares (numpy.linalg.lstsq), all states at once.
 
-    dx (n, nx) state deviations, du (n, m) input deviations. Returns A (nx, nx), B (nx, m).
+    dx (n, nx) state deviations, du (n, m) input deviations. Returns A (nx, nx), B (nx, m)
+    without a structure; with one, A_lags (na, nx, nx) and B (nx, p) on its regressors.
     """
-    phi, y = regressors(dx, du)
-    theta, *_ = np.linalg.lstsq(phi, y, rcond=None)  # (nx+m, nx)
-    nx = dx.shape[1]
-    return theta[:nx].T.copy(), theta[nx:].T.copy()
+    phi, y = regressors(dx, du, structure)
+    theta, *_ = np.linalg.lstsq(phi, y, rcond=None)  # (2 na + p, nx)
+    return _shaped(theta.T, structure, dx.shape[1])
+
+
+def ridge_scales(phi: np.ndarray) -> tuple[np.ndarray, float]:
+    """Column norms D (c,) of Phi and the largest singular value of Phi D^-1: the ridge's units."""
+    norms = np.linalg.norm(phi, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    return norms, float(np.linalg.norm(phi / norms, 2))
+
+
+def fit_arx_ridge(dx, du, structure: ModelStructure, prior_rows: np.ndarray,
+                  lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares with a Tikhonov pull toward a prior, per state row.
+
+    Minimises |Y - Phi theta|^2 + lam s_max^2 |D (theta - theta_prior)|^2 with D the column
+    norms of Phi (so the penalty is scale-free) and s_max the largest singular value of the
+    normalised Phi: well-determined directions (singular values near s_max) move by a factor
+    1 / (1 + lam) at most, poorly determined ones go to the prior. prior_rows (nx, 2 na + p)
+    in the layout of ``structure.split_theta``; lam >= 0 (0: plain least squares).
+    """
+    phi, y = structure.regressors(dx, du)
+    norms, s_max = ridge_scales(phi)
+    phi_n = phi / norms
+    w = np.sqrt(lam) * s_max
+    beta0 = np.asarray(prior_rows, dtype=float).T * norms[:, None]   # (cols, nx)
+    lhs = np.vstack([phi_n, w * np.eye(phi_n.shape[1])])
+    rhs = np.vstack([y, w * beta0])
+    beta, *_ = np.linalg.lstsq(lhs, rhs, rcond=None)
+    return structure.split_theta((beta / norms[:, None]).T, dx.shape[1])
 
 
 @cache
@@ -88,30 +134,40 @@ def _frols_without_constant():
     return _FROLSNoConstant
 
 
-def fit_arx_sysidentpy(dx: np.ndarray, du: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """sysidentpy FROLS per state; same model and data as ``fit_arx_lstsq``.
+def fit_arx_sysidentpy(dx: np.ndarray, du: np.ndarray,
+                       structure: ModelStructure | None = None):
+    """sysidentpy FROLS per state; same model, data and returns as ``fit_arx_lstsq``.
 
-    For state i the output is dx_i and the exogenous inputs are X = [dx_others..., du_1..du_m],
-    all at lag 1. With n_terms equal to the number of candidates every regressor is kept, so
-    FROLS reduces to least squares; it orders terms by error-reduction ratio, so coefficients
-    are mapped back through the regressor codes (``final_model``), never by position:
-    code = 1000 * v + lag with v = 1 for the output y and v = 1 + c for column c of X.
+    For state i the output is dx_i and the exogenous inputs are X = [dx_others..., du_1..du_m];
+    the output and the other states at lags 1..na, input q at lags d_q + 1 .. d_q + taps_q
+    (sysidentpy's lag of the target dx[k+1]). With n_terms equal to the number of candidates
+    every regressor is kept, so FROLS reduces to least squares on the same rows (sysidentpy
+    starts at its largest lag, the structure's ``history``); it orders terms by
+    error-reduction ratio, so coefficients are mapped back through the regressor codes
+    (``final_model``), never by position: code = 1000 * v + lag with v = 1 for the output y
+    and v = 1 + c for column c of X.
     """
     from sysidentpy.basis_function import Polynomial
     from sysidentpy.parameter_estimation import LeastSquares
 
     frols = _frols_without_constant()
+    st = _structure(du, structure)
     nx, m = dx.shape[1], du.shape[1]
-    A = np.full((nx, nx), np.nan)
-    B = np.full((nx, m), np.nan)
+    state_lags = list(range(1, st.na + 1))
+    input_lags = [[lag + 1 for q2, lag in st.input_lags if q2 == q] for q in range(m)]
+    # column index in theta rows: A_a[i, j] at a * nx + j, the input (q, lag) after the states
+    b_col = {(q, lag + 1): st.na * nx + c for c, (q, lag) in enumerate(st.input_lags)}
+    rows = np.full((nx, st.na * nx + st.n_regressors), np.nan)
     for i in range(nx):
         others = [j for j in range(nx) if j != i]
         X = np.hstack([dx[:, others], du])
+        xlag = [state_lags] * len(others) + input_lags
+        n_terms = st.na + sum(len(lags) for lags in xlag)
         model = frols(
             order_selection=False,
-            n_terms=1 + X.shape[1],
-            ylag=1,
-            xlag=[[1]] * X.shape[1],
+            n_terms=n_terms,
+            ylag=state_lags,
+            xlag=xlag,
             basis_function=Polynomial(degree=1),
             estimator=LeastSquares(),
             model_type="NARMAX",
@@ -122,15 +178,18 @@ def fit_arx_sysidentpy(dx: np.ndarray, du: np.ndarray) -> tuple[np.ndarray, np.n
         seen = set()
         for code, value in zip(codes, theta, strict=True):
             var, lag = divmod(int(code), 1000)
-            if lag != 1 or var < 1 or var > 1 + X.shape[1] or var in seen:
-                raise RuntimeError(f"unexpected sysidentpy regressor code {code}")
-            seen.add(var)
-            if var == 1:
-                A[i, i] = value
-            elif var - 2 < len(others):
-                A[i, others[var - 2]] = value
+            if var == 1 and lag in state_lags:
+                col = (lag - 1) * nx + i
+            elif 2 <= var < 2 + len(others) and lag in state_lags:
+                col = (lag - 1) * nx + others[var - 2]
+            elif (var - 2 - len(others), lag) in b_col:
+                col = b_col[(var - 2 - len(others), lag)]
             else:
-                B[i, var - 2 - len(others)] = value
-        if len(seen) != 1 + X.shape[1]:
+                raise RuntimeError(f"unexpected sysidentpy regressor code {code}")
+            if col in seen:
+                raise RuntimeError(f"sysidentpy regressor code {code} twice")
+            seen.add(col)
+            rows[i, col] = value
+        if len(seen) != rows.shape[1]:
             raise RuntimeError(f"sysidentpy kept {sorted(seen)}, expected every regressor")
-    return A, B
+    return _shaped(rows, structure, nx)

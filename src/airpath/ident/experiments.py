@@ -9,6 +9,7 @@ Models and their data (the study's Section II.B):
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -19,8 +20,11 @@ from airpath.engine.params import EngineParams
 from airpath.engine.simulate import Plant
 from airpath.engine.steady_state import equilibrium
 from airpath.errors import InputError
+from airpath.ident.arx import fit_arx_lstsq
 from airpath.ident.excitation import random_step_inputs
 from airpath.ident.point import IdentConfig, identify_point
+from airpath.ident.select import PointData, neighbour_prior, select_structure
+from airpath.structure import ModelStructure
 
 EXPERIMENTS = {"egr_vgt": 2, "egr_vgt_fuel": 3}
 MODELS = {"A": ("I", "egr_vgt"), "B": ("II", "egr_vgt"), "C": ("II", "egr_vgt_fuel")}
@@ -121,9 +125,15 @@ def run_excitation(params: EngineParams, steady: pd.DataFrame, spec: ExcitationS
 
 
 def identify_grid(data: pd.DataFrame, steady: pd.DataFrame, model: str, config: IdentConfig,
-                  progress: Callable[[int, int], None] | None = None) -> pd.DataFrame:
+                  progress: Callable[[int, int], None] | None = None,
+                  log: Callable[[str], None] | None = None) -> pd.DataFrame:
     """Identify ``model`` ('A' | 'B' | 'C') at every point of the excitation ``data`` (of the
-    model's case). Returns one row per point (see airpath.ident.point.point_row_columns)."""
+    model's case), in both structures: the study's first order, and the delayed structure
+    chosen on the validation splits (``select.select_structure``). Each point's fit is pulled
+    toward its grid neighbours' least-squares estimate where that lowers its validation error
+    (``identify_point``'s ridge). Returns one row per point and structure (first order first;
+    see airpath.ident.point.point_row_columns; coefficient columns of the other structure
+    are NaN)."""
     if model not in MODELS:
         raise InputError("ident", "model", f"one of {list(MODELS)}", model)
     _, experiment = MODELS[model]
@@ -133,8 +143,11 @@ def identify_grid(data: pd.DataFrame, steady: pd.DataFrame, model: str, config: 
         raise InputError("excitation data", "experiment", f"rows of experiment '{experiment}'",
                          "none")
     pts = steady.reset_index(drop=True)
-    rows = []
     groups = {key: g for key, g in sub.groupby(["point", "split"], observed=True)}
+    speeds = np.unique(pts["speed_rpm"].to_numpy(float))
+    fuels = np.unique(pts["fuel_mm3"].to_numpy(float))
+    cols_u = list(INPUT_COLUMNS[:m])
+    series, point_data, nodes = [], [], []
     for i, r in enumerate(pts.itertuples()):
         try:
             tr, va = groups[(i, "train")], groups[(i, "val")]
@@ -143,12 +156,39 @@ def identify_grid(data: pd.DataFrame, steady: pd.DataFrame, model: str, config: 
                              f"train and val rows for point {i}", "missing") from exc
         x_ss = np.array([r.p_im_bar, r.x_egr])
         u_ss = np.array([r.u_egr_pct, r.u_vgt_pct, r.fuel_mm3])[:m]
-        cols_u = list(INPUT_COLUMNS[:m])
-        res = identify_point(tr[list(STATE_COLUMNS)].to_numpy(), tr[cols_u].to_numpy(),
-                             va[list(STATE_COLUMNS)].to_numpy(), va[cols_u].to_numpy(), x_ss, u_ss,
-                             speed_rpm=r.speed_rpm, fuel_mm3=r.fuel_mm3, config=config,
-                             label=model)
-        rows.append(res.row())
-        if progress is not None:
-            progress(i + 1, len(pts))
-    return pd.DataFrame(rows)
+        xt, ut = tr[list(STATE_COLUMNS)].to_numpy(), tr[cols_u].to_numpy()
+        xv, uv = va[list(STATE_COLUMNS)].to_numpy(), va[cols_u].to_numpy()
+        series.append((r, xt, ut, xv, uv, x_ss, u_ss))
+        point_data.append(PointData(xt - x_ss, ut - u_ss, xv - x_ss, uv - u_ss))
+        nodes.append((int(np.searchsorted(speeds, r.speed_rpm)),
+                      int(np.searchsorted(fuels, r.fuel_mm3))))
+
+    delayed, scores = select_structure(point_data, m, config.max_delay_samples, config.max_taps,
+                                       config.max_state_lags, log=log)
+    first = ModelStructure.first_order(m)
+    if log is not None:
+        log(f"model {model}: delayed structure {delayed.spec} (validation score "
+            f"{scores[delayed.spec]:.4g}; first order {scores[first.spec]:.4g})")
+    rows = []
+    n_total = 2 * len(series)
+    for st in (first, delayed):
+        ls_rows = {}
+        for node, p in zip(nodes, point_data, strict=True):
+            A, B = fit_arx_lstsq(p.dx_train, p.du_train, st)
+            ls_rows[node] = np.hstack(list(A) + [B])
+        prior = neighbour_prior(ls_rows)
+        for node, (r, xt, ut, xv, uv, x_ss, u_ss) in zip(nodes, series, strict=True):
+            res = identify_point(xt, ut, xv, uv, x_ss, u_ss, speed_rpm=r.speed_rpm,
+                                 fuel_mm3=r.fuel_mm3, config=config, label=model, structure=st,
+                                 prior=prior[node])
+            rows.append(res.row())
+            if progress is not None:
+                progress(len(rows), n_total)
+    return fill_absent_coefficients(pd.DataFrame(rows))
+
+
+def fill_absent_coefficients(table: pd.DataFrame) -> pd.DataFrame:
+    """A table of several structures has the union of their coefficient columns; a regressor
+    that a structure does not have has coefficient 0 in it (not NaN)."""
+    coef = [c for c in table.columns if re.match(r"^(A\d?|B)_\d\d(_lag\d+)?$", c)]
+    return table.fillna({c: 0.0 for c in coef})

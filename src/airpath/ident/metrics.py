@@ -10,8 +10,12 @@ import numpy as np
 import pandas as pd
 
 from airpath.errors import InputError
-from airpath.ident.simulate import free_run, one_step
+from airpath.ident.simulate import free_run, one_step, rate_predict
 from airpath.lpv import STATE_NAMES
+from airpath.structure import ModelStructure
+
+# The MPC's horizon (N = 50 at 20 ms): prediction errors are measured this far ahead.
+H_STEPS = 50
 
 TABLE_COLUMNS = [
     "cycle",
@@ -27,24 +31,42 @@ TABLE_COLUMNS = [
 ]
 
 
-def point_errors(A, B, x_ss, u_ss, x, u, prefix: str = "") -> dict[str, float]:
-    """One-step and free-run mean absolute errors of the local model on one series.
+def point_errors(A, B, x_ss, u_ss, x, u, prefix: str = "",
+                 structure: ModelStructure | None = None,
+                 horizon: int = H_STEPS) -> dict[str, float]:
+    """One-step, free-run and h-step mean absolute errors of the local model on one series.
 
-    x (n, 2) measured states, u (n, m) inputs, x_ss (2,), u_ss (m,), A (2, 2), B (2, m).
-    One-step: x_hat[k+1] = x_ss + A (x[k] - x_ss) + B (u[k] - u_ss) from the measured x[k].
-    Free run: the same recursion fed with its own x_hat, started at x_hat[0] = x[0].
-    Both averaged over k = 1..n-1 (sample 0 is the given initial state). Keys:
-    ``{prefix}onestep_mae_p_im_bar``, ``..._x_egr``, ``{prefix}freerun_mae_p_im_bar``, ...
+    x (n, 2) measured states, u (n, m) inputs, x_ss (2,), u_ss (m,); A (2, 2) or A_lags
+    (na, 2, 2) and B (2, p) of ``structure`` (default: the first-order model, B (2, m)).
+    One-step: x_hat[k+1] from the measured x[k], x[k-1], ...; free run: the same recursion
+    fed with its own x_hat from the first h = structure.history measured samples; both
+    averaged over k = h..n-1. h-step: the rate-based prediction ``horizon`` steps ahead (as
+    the MPC predicts, ``simulate.rate_predict``) from every sample k >= h with k + horizon < n,
+    error at k + horizon. Keys ``{prefix}onestep_mae_p_im_bar``, ``..._x_egr``,
+    ``{prefix}freerun_mae_...``, ``{prefix}h50_mae_...`` (for horizon 50).
     """
     x = np.asarray(x, dtype=float)
     dx = x - np.asarray(x_ss, dtype=float)
     du = np.asarray(u, dtype=float) - np.asarray(u_ss, dtype=float)
+    st = structure or ModelStructure.first_order(du.shape[1])
+    A = np.asarray(A, dtype=float)
+    A = A if A.ndim == 3 else A[None]
+    U = st.lagged_inputs(du)
+    h = st.history
     out = {}
-    preds = (("onestep", one_step(A, B, dx, du)), ("freerun", free_run(A, B, dx[0], du)))
+    preds = (("onestep", one_step(A, B, dx, U)), ("freerun", free_run(A, B, dx[:h], U)))
     for kind, pred in preds:
-        mae = np.mean(np.abs(pred[1:] - dx[1:]), axis=0)
+        mae = np.mean(np.abs(pred[h:] - dx[h:]), axis=0)
         for name, v in zip(STATE_NAMES, mae, strict=True):
             out[f"{prefix}{kind}_mae_{name}"] = float(v)
+    starts = np.arange(h, dx.shape[0] - horizon)
+    if starts.size:
+        mae = np.mean(np.abs(rate_predict(A, B, dx, U, starts, horizon) - dx[starts + horizon]),
+                      axis=0)
+    else:
+        mae = np.full(2, np.nan)
+    for name, v in zip(STATE_NAMES, mae, strict=True):
+        out[f"{prefix}h{horizon}_mae_{name}"] = float(v)
     return out
 
 

@@ -1,11 +1,14 @@
 """Identification of the local model at one grid point, and its per-point table row.
 
-    x_{k+1} - x_ss = A (x_k - x_ss) + B (u_k - u_ss)
+    dx_{k+1} = sum_a A_a dx_{k+1-a} + B U_k,  dx = x - x_ss, U_k the structure's lagged du
 
+(``airpath.structure``; first order: x_{k+1} - x_ss = A (x_k - x_ss) + B (u_k - u_ss)).
 x = (p_im [bar], x_egr [-]); u = (EGR [% open], VGT [% closed]) for Models A/B, plus fuel
 [mm^3/stroke] for Model C. Steps: excitation check -> ARX least squares (sysidentpy FROLS,
-cross-checked against numpy.linalg.lstsq) -> stability check -> optional free-run refinement
-(config ``refine``: "off" | "on" | "auto") -> one-step and free-run errors on both splits.
+cross-checked against numpy.linalg.lstsq) -> stability check -> ridge toward a prior (the
+neighbouring points' estimate), its weight chosen on the validation split -> optional free-run
+refinement (config ``refine``: "off" | "on" | "auto") -> one-step, free-run and 50-step-ahead
+errors on both splits.
 """
 
 from __future__ import annotations
@@ -21,11 +24,14 @@ from airpath.ident.arx import (
     IdentificationError,
     check_excitation,
     fit_arx_lstsq,
+    fit_arx_ridge,
     fit_arx_sysidentpy,
+    ridge_scales,
 )
-from airpath.ident.metrics import point_errors
+from airpath.ident.metrics import H_STEPS, point_errors
 from airpath.ident.refine import refine_free_run, state_scales
 from airpath.lpv import STATE_NAMES, LocalModel, coefficient_columns, steady_state_columns
+from airpath.structure import STRUCTURE_NAMES, ModelStructure, spectral_radius_lags
 
 REFINE_MODES = ("off", "on", "auto")
 ARX_BACKENDS = ("sysidentpy", "lstsq")
@@ -43,6 +49,13 @@ class IdentConfig:
     cond_max: largest condition number of the column-normalised regressors accepted.
     max_spectral_radius: A must have spectral radius strictly below this (1 = stable).
     min_samples: shortest accepted split.
+    structure: the structure of record ("delayed" or the study's "first_order"); both are
+        identified, this one is what Table I leads with and the figures show.
+    max_delay_samples, max_taps, max_state_lags: the search space of the delayed structure
+        (per input a delay 0..max_delay_samples and 1..max_taps taps; 1..max_state_lags).
+    ridge_lambdas: candidate ridge weights (relative, see ``arx.fit_arx_ridge``); 0 first.
+    ridge_margin: a ridge weight > 0 is kept only if it lowers the validation score by more
+        than this fraction (so a well-excited point keeps its least-squares estimate).
     """
 
     refine: str = "auto"
@@ -52,6 +65,12 @@ class IdentConfig:
     cond_max: float = 1e8
     max_spectral_radius: float = 1.0
     min_samples: int = 50
+    structure: str = "delayed"
+    max_delay_samples: int = 5
+    max_taps: int = 2
+    max_state_lags: int = 2
+    ridge_lambdas: tuple = (0.0, 1e-3, 1e-2, 1e-1, 1.0)
+    ridge_margin: float = 0.01
 
     def __post_init__(self):
         src = "ident config"
@@ -70,10 +89,21 @@ class IdentConfig:
                 "<= 1 (identified A must be stable)",
                 self.max_spectral_radius,
             )
-        for name in ("max_nfev", "min_samples"):
+        for name in ("max_nfev", "min_samples", "max_taps", "max_state_lags"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise InputError(src, name, "a positive integer", v)
+        if self.structure not in STRUCTURE_NAMES:
+            raise InputError(src, "structure", f"one of {STRUCTURE_NAMES}", self.structure)
+        v = self.max_delay_samples
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise InputError(src, "max_delay_samples", "an integer >= 0", v)
+        lams = tuple(self.ridge_lambdas)
+        if not lams or lams[0] != 0 or any(not (x >= 0 and np.isfinite(x)) for x in lams):
+            raise InputError(src, "ridge_lambdas", "finite values >= 0, starting with 0", lams)
+        object.__setattr__(self, "ridge_lambdas", tuple(float(x) for x in lams))
+        if not 0 <= self.ridge_margin < 1:
+            raise InputError(src, "ridge_margin", "a fraction in [0, 1)", self.ridge_margin)
 
     @classmethod
     def from_mapping(cls, cfg: Mapping | None, source: str = "ident config") -> IdentConfig:
@@ -88,28 +118,33 @@ class IdentConfig:
 
 @dataclass(frozen=True)
 class PointResult:
-    """Identified local model at one grid point plus diagnostics. Shapes as in LocalModel.
+    """Identified local model at one grid point plus diagnostics.
 
-    estimator: "arx" or "refined" (the one in A, B). refinement: "off", "kept",
-    "not_improved" (auto: validation score not lower), "unstable" (refined A had spectral
-    radius >= max_spectral_radius, ARX kept). score_*: validation free-run score
-    sum_i MAE_i / scale_i (scale_i = std of training deviation of state i) of the ARX and
-    refined estimates (NaN if not computed). errors: ``point_errors`` keys, validation
-    unprefixed, training prefixed ``train_``.
+    A_lags (na, 2, 2), B (2, p) on the structure's regressors (first order: B (2, m)),
+    x_ss (2,), u_ss (m,). estimator: "arx" or "refined" (the one in A_lags, B). refinement:
+    "off", "kept", "not_improved" (auto: validation score not lower), "unstable" (refined
+    model had spectral radius >= max_spectral_radius, ARX kept). ridge_lambda: the ridge
+    weight kept (0: plain least squares). score_*: validation free-run score sum_i MAE_i /
+    scale_i (scale_i = std of the training deviation of state i) of plain least squares, the
+    ARX after the ridge, and the refined estimate (NaN if not computed). errors: ``point_errors``
+    keys, validation unprefixed, training prefixed ``train_``.
     """
 
     speed_rpm: float
     fuel_mm3: float
-    A: np.ndarray
+    structure: ModelStructure
+    A_lags: np.ndarray
     B: np.ndarray
     x_ss: np.ndarray
     u_ss: np.ndarray
     estimator: str
     refinement: str
     spectral_radius: float
-    A_arx: np.ndarray
+    A_lags_arx: np.ndarray
     B_arx: np.ndarray
     spectral_radius_arx: float
+    ridge_lambda: float
+    score_lstsq: float
     score_arx: float
     score_refined: float
     refine_nfev: int
@@ -121,20 +156,32 @@ class PointResult:
     errors: dict = field(default_factory=dict)
 
     @property
+    def A(self) -> np.ndarray:
+        """A_1 (2, 2), the lag-one matrix (the whole A of a first-order model)."""
+        return self.A_lags[0]
+
+    @property
+    def A_arx(self) -> np.ndarray:
+        """Lag-one matrix (2, 2) of the ARX estimate."""
+        return self.A_lags_arx[0]
+
+    @property
     def n_inputs(self) -> int:
-        return self.B.shape[1]
+        return self.u_ss.size
 
     def local_model(self) -> LocalModel:
-        return LocalModel(A=self.A, B=self.B, x_ss=self.x_ss, u_ss=self.u_ss)
+        return LocalModel(A=self.A, B=self.B, x_ss=self.x_ss, u_ss=self.u_ss,
+                          A_lags=self.A_lags, structure=self.structure)
 
     def row(self) -> dict:
-        """One table row; keys in the order of ``point_row_columns(n_inputs)``."""
-        m = self.n_inputs
-        values = {"speed_rpm": float(self.speed_rpm), "fuel_mm3": float(self.fuel_mm3)}
+        """One table row; keys in the order of ``point_row_columns(n_inputs, structure)``."""
+        m, st = self.n_inputs, self.structure
+        values = {"speed_rpm": float(self.speed_rpm), "fuel_mm3": float(self.fuel_mm3),
+                  "structure": st.name, "structure_spec": st.spec}
         values.update(
             zip(
-                coefficient_columns(m),
-                np.concatenate([self.A.ravel(), self.B.ravel()]).tolist(),
+                coefficient_columns(m, st),
+                np.concatenate([self.A_lags.ravel(), self.B.ravel()]).tolist(),
                 strict=True,
             )
         )
@@ -152,6 +199,8 @@ class PointResult:
                 "spectral_radius_arx": self.spectral_radius_arx,
                 "estimator": self.estimator,
                 "refinement": self.refinement,
+                "ridge_lambda": self.ridge_lambda,
+                "score_lstsq": self.score_lstsq,
                 "freerun_score_arx": self.score_arx,
                 "freerun_score_refined": self.score_refined,
                 "refine_nfev": self.refine_nfev,
@@ -162,25 +211,29 @@ class PointResult:
                 "fit_time_s": self.fit_time_s,
             }
         )
-        return {c: values[c] for c in point_row_columns(m)}
+        return {c: values[c] for c in point_row_columns(m, st)}
 
 
 def error_columns(prefix: str = "") -> list[str]:
-    return [f"{prefix}{kind}_mae_{s}" for kind in ("onestep", "freerun") for s in STATE_NAMES]
+    kinds = ("onestep", "freerun", f"h{H_STEPS}")
+    return [f"{prefix}{kind}_mae_{s}" for kind in kinds for s in STATE_NAMES]
 
 
-def point_row_columns(n_inputs: int) -> list[str]:
+def point_row_columns(n_inputs: int, structure: ModelStructure | None = None) -> list[str]:
     """Columns of the per-point table, in order.
 
-    speed_rpm, fuel_mm3, A_11..B_2m, x_ss_*/u_ss_*, validation errors (onestep_mae_p_im_bar,
-    onestep_mae_x_egr, freerun_mae_p_im_bar, freerun_mae_x_egr), the same on the training
-    split prefixed ``train_``, then spectral_radius, spectral_radius_arx, estimator ("arx" |
-    "refined"), refinement, freerun_score_arx, freerun_score_refined, refine_nfev,
-    arx_crosscheck_max_abs_diff, regressor_condition, n_train, n_val, fit_time_s [s].
+    speed_rpm, fuel_mm3, structure ("first_order" | "delayed"), structure_spec (e.g.
+    'na2_egrd3t2_vgtd2t2'), the coefficients (``lpv.coefficient_columns``), x_ss_*/u_ss_*,
+    validation errors (onestep_mae_p_im_bar, onestep_mae_x_egr, freerun_mae_..., h50_mae_...),
+    the same on the training split prefixed ``train_``, then spectral_radius (of the companion
+    matrix), spectral_radius_arx, estimator ("arx" | "refined"), refinement, ridge_lambda,
+    score_lstsq (validation score of plain least squares), freerun_score_arx (after the
+    ridge), freerun_score_refined, refine_nfev, arx_crosscheck_max_abs_diff,
+    regressor_condition (of the column-normalised regressors), n_train, n_val, fit_time_s [s].
     """
     return (
-        ["speed_rpm", "fuel_mm3"]
-        + coefficient_columns(n_inputs)
+        ["speed_rpm", "fuel_mm3", "structure", "structure_spec"]
+        + coefficient_columns(n_inputs, structure)
         + steady_state_columns(n_inputs)
         + error_columns()
         + error_columns("train_")
@@ -189,6 +242,8 @@ def point_row_columns(n_inputs: int) -> list[str]:
             "spectral_radius_arx",
             "estimator",
             "refinement",
+            "ridge_lambda",
+            "score_lstsq",
             "freerun_score_arx",
             "freerun_score_refined",
             "refine_nfev",
@@ -202,7 +257,9 @@ def point_row_columns(n_inputs: int) -> list[str]:
 
 
 def spectral_radius(A) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(np.asarray(A, dtype=float)))))
+    """Spectral radius of A (2, 2), or of the companion matrix of A_lags (na, 2, 2)."""
+    A = np.asarray(A, dtype=float)
+    return spectral_radius_lags(A if A.ndim == 3 else A[None])
 
 
 def _split(x, u, m: int, src: str, name: str, min_samples: int):
@@ -219,9 +276,16 @@ def _split(x, u, m: int, src: str, name: str, min_samples: int):
     return x, u
 
 
-def _score(errors: dict, scale: np.ndarray) -> float:
-    mae = np.array([errors[f"freerun_mae_{s}"] for s in STATE_NAMES])
-    return float(np.sum(mae / scale))
+def validation_score(errors: dict, scale: np.ndarray, kinds=("freerun",)) -> float:
+    """sum over kinds and states of MAE_i / scale_i (default: the free-run error, what the
+    study's Parameter Estimation fit minimises)."""
+    return float(sum(errors[f"{kind}_mae_{s}"] / sc for kind in kinds
+                     for s, sc in zip(STATE_NAMES, scale, strict=True)))
+
+
+def _theta_rows(A_lags, B) -> np.ndarray:
+    """(A_lags, B) -> rows per state [A_1[i], ..., A_na[i], B[i]] (nx, 2 na + p)."""
+    return np.hstack(list(np.asarray(A_lags)) + [np.asarray(B)])
 
 
 def identify_point(
@@ -236,14 +300,18 @@ def identify_point(
     fuel_mm3: float,
     config: IdentConfig | None = None,
     label: str = "",
+    structure: ModelStructure | None = None,
+    prior: np.ndarray | None = None,
 ) -> PointResult:
-    """Identify A, B at one grid point from a training and a validation split.
+    """Identify the local model at one grid point from a training and a validation split.
 
     x_* (n, 2) measured [p_im bar, x_egr -], u_* (n, m) applied inputs in the model's units,
     x_ss (2,), u_ss (m,) the steady state the experiment started from, speed_rpm, fuel_mm3 the
-    grid point (for the row and error messages), label e.g. the model name ("B").
+    grid point (for the row and error messages), label e.g. the model name ("B"); structure
+    (default the first-order model); prior (2, 2 na + p) coefficient rows (``_theta_rows``
+    layout) the ridge pulls toward (None: no ridge).
     Raises IdentificationError (an InputError) if an input is not excited, sysidentpy and
-    lstsq disagree, or the ARX A has spectral radius >= config.max_spectral_radius.
+    lstsq disagree, or the ARX model has spectral radius >= config.max_spectral_radius.
     """
     t0 = time.perf_counter()
     cfg = config or IdentConfig()
@@ -253,61 +321,94 @@ def identify_point(
     if x_ss.shape != (2,) or u_ss.size not in (2, 3):
         raise InputError(src, "x_ss/u_ss", "shapes (2,) and (2,) or (3,)", (x_ss, u_ss))
     m = u_ss.size
+    st = structure or ModelStructure.first_order(m)
+    if st.n_inputs != m:
+        raise InputError(src, "structure", f"{m} inputs like u_ss", st.spec)
     x_tr, u_tr = _split(x_train, u_train, m, src, "train", cfg.min_samples)
     x_va, u_va = _split(x_val, u_val, m, src, "val", cfg.min_samples)
     dx, du = x_tr - x_ss, u_tr - u_ss
 
-    cond = check_excitation(dx, du, src, cfg.cond_max)
-    A_ls, B_ls = fit_arx_lstsq(dx, du)
+    cond = check_excitation(dx, du, src, cfg.cond_max, st)
+    A_ls, B_ls = fit_arx_lstsq(dx, du, st)
     diff = float("nan")
     if cfg.arx_backend == "sysidentpy":
-        A_arx, B_arx = fit_arx_sysidentpy(dx, du)
-        t_sy, t_ls = np.hstack([A_arx, B_arx]), np.hstack([A_ls, B_ls])
+        A_sy, B_sy = fit_arx_sysidentpy(dx, du, st)
+        t_sy, t_ls = _theta_rows(A_sy, B_sy), _theta_rows(A_ls, B_ls)
         diff = float(np.max(np.abs(t_sy - t_ls)))
         if not diff <= cfg.crosscheck_tol * (1.0 + np.max(np.abs(t_ls))):
             raise IdentificationError(
                 src, "ARX coefficients", f"sysidentpy == lstsq within {cfg.crosscheck_tol:g}", diff
             )
-    else:
-        A_arx, B_arx = A_ls, B_ls
-    rho_arx = spectral_radius(A_arx)
-    if not rho_arx < cfg.max_spectral_radius:
+        A_ls, B_ls = A_sy, B_sy
+    rho_ls = spectral_radius_lags(A_ls)
+    if not rho_ls < cfg.max_spectral_radius:
         raise IdentificationError(
-            src, "A (ARX)", f"spectral radius < {cfg.max_spectral_radius:g}", rho_arx
+            src, "A (ARX)", f"spectral radius < {cfg.max_spectral_radius:g}", rho_ls
         )
 
     scale = state_scales(dx)
-    err_arx = point_errors(A_arx, B_arx, x_ss, u_ss, x_va, u_va)
-    score_arx = _score(err_arx, scale)
+
+    def score(A, B):
+        return validation_score(point_errors(A, B, x_ss, u_ss, x_va, u_va, structure=st), scale)
+
+    # Ridge toward the prior: a weight is kept only if it clearly lowers the validation score.
+    A_arx, B_arx, lam_kept = A_ls, B_ls, 0.0
+    score_ls = score_arx = score(A_ls, B_ls)
+    if prior is not None:
+        for lam in cfg.ridge_lambdas[1:]:
+            A_r, B_r = fit_arx_ridge(dx, du, st, prior, lam)
+            if not spectral_radius_lags(A_r) < cfg.max_spectral_radius:
+                continue
+            s_r = score(A_r, B_r)
+            if s_r < score_arx and s_r < (1.0 - cfg.ridge_margin) * score_ls:
+                A_arx, B_arx, lam_kept, score_arx = A_r, B_r, lam, s_r
+    rho_arx = spectral_radius_lags(A_arx)
+
     A, B, estimator, refinement = A_arx, B_arx, "arx", "off"
     score_ref, nfev = float("nan"), 0
     if cfg.refine != "off":
-        res = refine_free_run(A_arx, B_arx, dx, du, scale=scale, max_nfev=cfg.max_nfev)
+        U = st.lagged_inputs(du)
+        pen = None
+        if lam_kept > 0:
+            # the ridge's penalty in the free-run residual's units (per state row / scale_i)
+            norms, s_max = ridge_scales(st.regressors(dx, du)[0])
+            w_rows = np.sqrt(lam_kept) * s_max * norms[None, :] / scale[:, None]
+            w = np.concatenate([
+                np.stack([w_rows[:, a * 2:(a + 1) * 2] for a in range(st.na)]).ravel(),
+                w_rows[:, 2 * st.na:].ravel()])
+            p0 = st.split_theta(prior)
+            pen = (np.concatenate([p0[0].ravel(), p0[1].ravel()]), w)
+        res = refine_free_run(A_arx, B_arx, dx, U, scale=scale, max_nfev=cfg.max_nfev,
+                              n_init=st.history, prior=pen)
         nfev = res.nfev
         if not spectral_radius(res.A) < cfg.max_spectral_radius:
             refinement = "unstable"
         else:
-            score_ref = _score(point_errors(res.A, res.B, x_ss, u_ss, x_va, u_va), scale)
+            score_ref = score(res.A, res.B)
             if cfg.refine == "on" or score_ref < score_arx:
-                A, B, estimator, refinement = res.A, res.B, "refined", "kept"
+                A = np.asarray(res.A).reshape(A_arx.shape)
+                B, estimator, refinement = res.B, "refined", "kept"
             else:
                 refinement = "not_improved"
 
-    errors = point_errors(A, B, x_ss, u_ss, x_va, u_va)
-    errors.update(point_errors(A, B, x_ss, u_ss, x_tr, u_tr, prefix="train_"))
+    errors = point_errors(A, B, x_ss, u_ss, x_va, u_va, structure=st)
+    errors.update(point_errors(A, B, x_ss, u_ss, x_tr, u_tr, prefix="train_", structure=st))
     return PointResult(
         speed_rpm=float(speed_rpm),
         fuel_mm3=float(fuel_mm3),
-        A=A,
+        structure=st,
+        A_lags=A,
         B=B,
         x_ss=x_ss,
         u_ss=u_ss,
         estimator=estimator,
         refinement=refinement,
         spectral_radius=spectral_radius(A),
-        A_arx=A_arx,
+        A_lags_arx=A_arx,
         B_arx=B_arx,
         spectral_radius_arx=rho_arx,
+        ridge_lambda=lam_kept,
+        score_lstsq=score_ls,
         score_arx=score_arx,
         score_refined=score_ref,
         refine_nfev=nfev,

@@ -29,7 +29,8 @@ _R_CLIP = 1e8
 
 @dataclass(frozen=True)
 class RefineResult:
-    """A (nx, nx), B (nx, m) after refinement; cost = J/2 at start and end (scipy's cost)."""
+    """A (nx, nx) or (na, nx, nx), B (nx, p) after refinement; cost = J/2 at start and end
+    (scipy's cost, penalty included)."""
 
     A: np.ndarray
     B: np.ndarray
@@ -51,40 +52,48 @@ def state_scales(dx: np.ndarray) -> np.ndarray:
 
 
 def refine_free_run(
-    A0, B0, dx, du, scale=None, max_nfev: int = 100, tol: float = 1e-10
+    A0, B0, dx, du, scale=None, max_nfev: int = 100, tol: float = 1e-10, n_init: int = 1,
+    prior=None,
 ) -> RefineResult:
-    """Minimise the weighted free-run error over the data dx (n, nx), du (n, m).
+    """Minimise the weighted free-run error over the data dx (n, nx), du (n, p).
 
-    A0 (nx, nx), B0 (nx, m) the starting point (the ARX estimate); scale (nx,) per-state
-    weights (default ``state_scales(dx)``). Returns the best point found (scipy only accepts
-    steps that lower the cost; the start is returned if it is not beaten, so
-    cost_final <= cost_initial).
+    A0 (nx, nx) or A_lags (na, nx, nx), B0 (nx, p) the starting point (the ARX estimate); du
+    the input regressors of the structure (du itself for the first-order model); n_init
+    measured initial rows (the structure's ``history``); scale (nx,) per-state weights
+    (default ``state_scales(dx)``); prior (theta_prior, weight) adds residuals weight *
+    (theta - theta_prior) (the identification's ridge, same parameter order as theta).
+    Returns the best point found (scipy only accepts steps that lower the cost; the start is
+    returned if it is not beaten, so cost_final <= cost_initial). A keeps the shape of A0.
     """
     A0 = np.asarray(A0, dtype=float)
+    lags = A0 if A0.ndim == 3 else A0[None]
     B0 = np.asarray(B0, dtype=float)
     dx = np.ascontiguousarray(dx, dtype=float)
     du = np.ascontiguousarray(du, dtype=float)
-    nx, m = B0.shape
+    na, nx, m = lags.shape[0], B0.shape[0], B0.shape[1]
     w = 1.0 / (state_scales(dx) if scale is None else np.asarray(scale, dtype=float))
-    target = dx[1:]
-    dx0 = dx[0]
+    target = dx[n_init:]
+    dx0 = dx[:n_init]
+    n_a = na * nx * nx
 
     def unpack(theta):
-        return theta[: nx * nx].reshape(nx, nx), theta[nx * nx :].reshape(nx, m)
+        return theta[:n_a].reshape(na, nx, nx), theta[n_a:].reshape(nx, m)
 
     def fun(theta):
         A, B = unpack(theta)
-        r = ((free_run(A, B, dx0, du)[1:] - target) * w).ravel()
+        r = ((free_run(A, B, dx0, du)[n_init:] - target) * w).ravel()
         if not np.all(np.isfinite(r)):
             r = np.nan_to_num(r, nan=_R_CLIP, posinf=_R_CLIP, neginf=-_R_CLIP)
-        return np.clip(r, -_R_CLIP, _R_CLIP)
+        r = np.clip(r, -_R_CLIP, _R_CLIP)
+        return r if prior is None else np.concatenate([r, prior[1] * (theta - prior[0])])
 
     def jac(theta):
         A, B = unpack(theta)
         _, S = free_run_sensitivity(A, B, dx0, du)
-        return (S[1:] * w[None, :, None]).reshape(-1, S.shape[2])
+        J = (S[n_init:] * w[None, :, None]).reshape(-1, S.shape[2])
+        return J if prior is None else np.vstack([J, np.diag(prior[1] * np.ones(J.shape[1]))])
 
-    theta0 = np.concatenate([A0.ravel(), B0.ravel()])
+    theta0 = np.concatenate([lags.ravel(), B0.ravel()])
     r0 = fun(theta0)
     cost0 = 0.5 * float(r0 @ r0)
     sol = least_squares(
@@ -100,6 +109,7 @@ def refine_free_run(
     )
     theta = sol.x if np.isfinite(sol.cost) and sol.cost <= cost0 else theta0
     A, B = unpack(np.array(theta, copy=True))
+    A = A if A0.ndim == 3 else A[0]
     return RefineResult(
         A=A,
         B=B,

@@ -1,8 +1,10 @@
-"""Free-run and one-step simulation of the deviation model dx_{k+1} = A dx_k + B du_k.
+"""Free-run, one-step and h-step simulation of the per-point deviation models.
 
-dx = x - x_ss (n, nx), du = u - u_ss (n, m). The free run is a tiny LTI recursion, so it is a
-numba kernel (compiled once, cached on disk): measured for 5000 samples, 0.04 ms (0.3 ms with
-the parameter sensitivities) against ~10 ms for a NumPy loop and ~18 ms for scipy.signal.dlsim,
+General form (see ``airpath.structure``): dx_{k+1} = sum_{a=1..na} A_a dx_{k+1-a} + B U_k
+with A_lags (na, nx, nx), B (nx, p) and U (n, p) the (lagged) input regressors; the study's
+first-order model is na = 1 with U = du. The free run is a tiny LTI recursion, so it is a numba
+kernel (compiled once, cached on disk): measured for 5000 samples, 0.04 ms (0.3 ms with the
+parameter sensitivities) against ~10 ms for a NumPy loop and ~18 ms for scipy.signal.dlsim,
 and the refinement calls it tens of times per point.
 """
 
@@ -13,56 +15,65 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def _free_run_kernel(A, B, dx0, du):  # pragma: no cover - compiled
-    n = du.shape[0]
-    nx = A.shape[0]
-    m = B.shape[1]
+def _free_run_kernel(A, B, dx_init, U):  # pragma: no cover - compiled
+    na, nx = A.shape[0], A.shape[1]
+    n, p = U.shape[0], B.shape[1]
+    h = dx_init.shape[0]
     dx = np.empty((n, nx))
-    dx[0, :] = dx0
-    for k in range(n - 1):
+    dx[:h, :] = dx_init
+    for k in range(h - 1, n - 1):
         for i in range(nx):
             acc = 0.0
-            for j in range(nx):
-                acc += A[i, j] * dx[k, j]
-            for j in range(m):
-                acc += B[i, j] * du[k, j]
+            for a in range(na):
+                for j in range(nx):
+                    acc += A[a, i, j] * dx[k - a, j]
+            for j in range(p):
+                acc += B[i, j] * U[k, j]
             dx[k + 1, i] = acc
     return dx
 
 
 @numba.njit(cache=True)
-def _free_run_sens_kernel(A, B, dx0, du):  # pragma: no cover - compiled
-    """Free run plus its sensitivities S[k, i, p] = d dx[k, i] / d theta_p.
+def _free_run_sens_kernel(A, B, dx_init, U):  # pragma: no cover - compiled
+    """Free run plus its sensitivities S[k, i, r] = d dx[k, i] / d theta_r.
 
-    theta = [A row-major (nx*nx), B row-major (nx*m)]. Differentiating the recursion gives
-    S_{k+1} = A S_k + E_p(dx_k, du_k), where E_p puts dx_k[j] (for A_ij) or du_k[j] (for B_ij)
-    in row i; S_0 = 0 because dx_0 is measured, not estimated.
+    theta = [A_1 row-major, ..., A_na row-major, B row-major]. Differentiating the recursion
+    gives S_{k+1} = sum_a A_a S_{k-a} + E_r, where E_r puts dx_{k-a}[j] (for A_a[i, j]) or
+    U_k[j] (for B[i, j]) in row i; S = 0 on the measured initial rows.
     """
-    n = du.shape[0]
-    nx = A.shape[0]
-    m = B.shape[1]
-    npar = nx * nx + nx * m
+    na, nx = A.shape[0], A.shape[1]
+    n, p = U.shape[0], B.shape[1]
+    h = dx_init.shape[0]
+    npar = na * nx * nx + nx * p
     dx = np.empty((n, nx))
     S = np.zeros((n, nx, npar))
-    dx[0, :] = dx0
-    for k in range(n - 1):
+    dx[:h, :] = dx_init
+    for k in range(h - 1, n - 1):
         for i in range(nx):
             acc = 0.0
-            for j in range(nx):
-                acc += A[i, j] * dx[k, j]
-            for j in range(m):
-                acc += B[i, j] * du[k, j]
-            dx[k + 1, i] = acc
-            for p in range(npar):
-                s = 0.0
+            for a in range(na):
                 for j in range(nx):
-                    s += A[i, j] * S[k, j, p]
-                S[k + 1, i, p] = s
-            for j in range(nx):
-                S[k + 1, i, i * nx + j] += dx[k, j]
-            for j in range(m):
-                S[k + 1, i, nx * nx + i * m + j] += du[k, j]
+                    acc += A[a, i, j] * dx[k - a, j]
+            for j in range(p):
+                acc += B[i, j] * U[k, j]
+            dx[k + 1, i] = acc
+            for r in range(npar):
+                s = 0.0
+                for a in range(na):
+                    for j in range(nx):
+                        s += A[a, i, j] * S[k - a, j, r]
+                S[k + 1, i, r] = s
+            for a in range(na):
+                for j in range(nx):
+                    S[k + 1, i, a * nx * nx + i * nx + j] += dx[k - a, j]
+            for j in range(p):
+                S[k + 1, i, na * nx * nx + i * p + j] += U[k, j]
     return dx, S
+
+
+def _as_lags(A) -> np.ndarray:
+    A = np.ascontiguousarray(A, dtype=float)
+    return A[None] if A.ndim == 2 else A
 
 
 def _as2d(a, name: str) -> np.ndarray:
@@ -72,33 +83,96 @@ def _as2d(a, name: str) -> np.ndarray:
     return a
 
 
-def free_run(A, B, dx0, du) -> np.ndarray:
-    """Free-run deviations: dx[0] = dx0, dx[k+1] = A dx[k] + B du[k]. Returns (n, nx).
+def _init(dx0, nx: int) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(dx0, dtype=float).reshape(-1, nx))
 
-    A (nx, nx), B (nx, m), dx0 (nx,), du (n, m); same units as the data (bar, -, %, mm^3).
+
+def free_run(A, B, dx0, du) -> np.ndarray:
+    """Free-run deviations from measured initial rows. Returns (n, nx).
+
+    A (nx, nx) or A_lags (na, nx, nx); B (nx, p); dx0 (nx,) or (h, nx) the first h rows
+    (h >= na, measured); du (n, p) the input regressors (du itself for the first-order model);
+    dx[k+1] = sum_a A_a dx[k-a] + B du[k] from k = h - 1. Same units as the data.
     """
-    A, B, du = _as2d(A, "A"), _as2d(B, "B"), _as2d(du, "du")
-    return _free_run_kernel(A, B, np.ascontiguousarray(dx0, dtype=float), du)
+    A, B, du = _as_lags(A), _as2d(B, "B"), _as2d(du, "du")
+    return _free_run_kernel(A, B, _init(dx0, A.shape[1]), du)
 
 
 def free_run_sensitivity(A, B, dx0, du) -> tuple[np.ndarray, np.ndarray]:
-    """Free run (n, nx) and its parameter sensitivities (n, nx, nx*nx + nx*m).
+    """Free run (n, nx) and its parameter sensitivities (n, nx, na nx^2 + nx p).
 
-    Parameter order: A row-major, then B row-major (the order of
-    airpath.lpv.coefficient_columns).
+    Parameter order: A_1 row-major, ..., A_na row-major, then B row-major (for na = 1 the
+    order of airpath.lpv.coefficient_columns).
     """
-    A, B, du = _as2d(A, "A"), _as2d(B, "B"), _as2d(du, "du")
-    return _free_run_sens_kernel(A, B, np.ascontiguousarray(dx0, dtype=float), du)
+    A, B, du = _as_lags(A), _as2d(B, "B"), _as2d(du, "du")
+    return _free_run_sens_kernel(A, B, _init(dx0, A.shape[1]), du)
 
 
 def one_step(A, B, dx, du) -> np.ndarray:
-    """One-step-ahead prediction from measured states: row k+1 is A dx[k] + B du[k].
+    """One-step-ahead prediction from measured states: row k+1 is sum_a A_a dx[k-a] + B du[k].
 
-    Returns (n, nx) with row 0 = dx[0] (nothing to predict there), so it aligns with dx.
+    Returns (n, nx) aligned with dx; the first na rows are the measurements (nothing to
+    predict there).
     """
+    A = _as_lags(A)
     dx = np.asarray(dx, dtype=float)
     du = np.asarray(du, dtype=float)
-    pred = np.empty_like(dx)
-    pred[0] = dx[0]
-    pred[1:] = dx[:-1] @ np.asarray(A, float).T + du[:-1] @ np.asarray(B, float).T
+    na = A.shape[0]
+    pred = dx.copy()
+    acc = du[na - 1:-1] @ np.asarray(B, float).T
+    for a in range(na):
+        acc += dx[na - 1 - a: dx.shape[0] - 1 - a] @ A[a].T
+    pred[na:] = acc
     return pred
+
+
+@numba.njit(cache=True)
+def _rate_predict_kernel(A, B, which, x, dU, starts, horizon):  # pragma: no cover - compiled
+    na, nx, p = A.shape[1], A.shape[2], B.shape[2]
+    out = np.empty((starts.shape[0], nx))
+    hist = np.empty((na + 1, nx))
+    new = np.empty(nx)
+    for s in range(starts.shape[0]):
+        k, mdl = starts[s], which[s]
+        for a in range(na + 1):
+            hist[a, :] = x[k - a, :]
+        for j in range(horizon):
+            t = k + j
+            for i in range(nx):
+                acc = hist[0, i]
+                for c in range(p):
+                    acc += B[mdl, i, c] * dU[t, c]
+                for a in range(na):
+                    for jj in range(nx):
+                        acc += A[mdl, a, i, jj] * (hist[a, jj] - hist[a + 1, jj])
+                new[i] = acc
+            for a in range(na, 0, -1):
+                hist[a, :] = hist[a - 1, :]
+            hist[0, :] = new
+        out[s, :] = hist[0, :]
+    return out
+
+
+def rate_predict(A, B, x, U, starts: np.ndarray, horizon: int) -> np.ndarray:
+    """h-step-ahead predictions of the rate-based model, as the MPC predicts.
+
+    From each start k (measured x_k, ..., x_{k-na}; actual future regressors U):
+        x_{j+1} = x_j + sum_a A_a (x_{j+1-a} - x_{j-a}) + B (U_j - U_{j-1}).
+    A (na, nx, nx) or per start (s, na, nx, nx); B (nx, p) or (s, nx, p) (the model frozen at
+    the start, as the MPC freezes rho_k); x (n, nx) in physical units; U (n, p) the input
+    regressors in physical units (the offsets cancel in the differences); starts (s,) with
+    starts >= na and starts + horizon < n. Returns x_hat (s, nx) at k + horizon. A numba
+    kernel: 3000 starts x 50 steps in about 1 ms (a NumPy loop over the steps took 40 ms).
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    starts = np.ascontiguousarray(starts, dtype=np.int64)
+    fixed = A.ndim == 3  # one model for every start
+    if fixed != (B.ndim == 2):
+        raise ValueError("A and B must both be per start or both fixed")
+    which = np.zeros(starts.size, np.int64) if fixed else np.arange(starts.size)
+    A = np.ascontiguousarray(A[None] if fixed else A)
+    B = np.ascontiguousarray(B[None] if fixed else B)
+    dU = np.diff(np.asarray(U, dtype=float), axis=0, prepend=np.nan)  # dU[t] = U_t - U_{t-1}
+    return _rate_predict_kernel(A, B, which, np.ascontiguousarray(x, dtype=float),
+                                np.ascontiguousarray(dU), starts, int(horizon))

@@ -16,6 +16,7 @@ from airpath.engine.params import EngineParams
 from airpath.engine.simulate import Plant
 from airpath.engine.steady_state import equilibrium
 from airpath.errors import InputError
+from airpath.ident.metrics import H_STEPS, error_table
 from airpath.lpv import LPVModel
 
 
@@ -32,9 +33,10 @@ def perturbed_feedforward(traj: pd.DataFrame, fraction: float, seed: int) -> np.
 
 def open_loop_validation(params: EngineParams, traj: pd.DataFrame, models: dict[str, LPVModel],
                          fraction: float, seed: int, dt_s: float, substeps: int) -> pd.DataFrame:
-    """Plant (Case II) and LPV predictions along a cycle trajectory (t_s, speed_rpm, fuel_mm3,
-    u_egr_ff_pct, u_vgt_ff_pct, ...). Returns t_s, speed_rpm, fuel_mm3, u_egr_pct, u_vgt_pct,
-    p_im_bar, x_egr (plant) and p_im_bar_<model>, x_egr_<model> for each model."""
+    """Plant (Case II) and LPV free-run predictions along a cycle trajectory (t_s, speed_rpm,
+    fuel_mm3, u_egr_ff_pct, u_vgt_ff_pct, ...). Returns t_s, speed_rpm, fuel_mm3, u_egr_pct,
+    u_vgt_pct, p_im_bar, x_egr (plant) and p_im_bar_<name>, x_egr_<name> for each model name
+    (e.g. 'A_delayed')."""
     u = perturbed_feedforward(traj, fraction, seed)
     speed = traj["speed_rpm"].to_numpy(float)
     fuel = traj["fuel_mm3"].to_numpy(float)
@@ -57,3 +59,46 @@ def open_loop_validation(params: EngineParams, traj: pd.DataFrame, models: dict[
 def predictions(res: pd.DataFrame, names) -> dict[str, np.ndarray]:
     """The (n, 2) predictions of each model from a validation table."""
     return {n: res[[f"p_im_bar_{n}", f"x_egr_{n}"]].to_numpy() for n in names}
+
+
+def model_key(model: str, structure: str) -> str:
+    """Column suffix of a model in a validation series: 'A_delayed', 'C_first_order'."""
+    return f"{model}_{structure}"
+
+
+def validation_table(cycle: str, res: pd.DataFrame, models: dict[tuple[str, str], LPVModel],
+                     structures, horizon: int = H_STEPS) -> pd.DataFrame:
+    """Table I per structure, plus what the MPC asks of a model and the free-run range.
+
+    res: ``open_loop_validation`` output whose model columns are ``model_key(model,
+    structure)``; models {(model, structure): LPVModel}; structures in the order of the rows.
+    Per structure the study's Table I (``error_table``, reference Model A of the same
+    structure), then mean_abs_err_p_im_bar_h50 / mean_abs_err_x_egr_h50: the rate-based
+    prediction ``horizon`` steps ahead from every sample (``LPVModel.rate_predictions``, the
+    plant's states and inputs), and freerun_{min,max}_{p_im_bar,x_egr}: the range of the free
+    run. Columns: structure, then ``metrics.TABLE_COLUMNS``, then those.
+    """
+    x = res[["p_im_bar", "x_egr"]].to_numpy(float)
+    u = res[["u_egr_pct", "u_vgt_pct", "fuel_mm3"]].to_numpy(float)
+    speed, fuel = res["speed_rpm"].to_numpy(float), res["fuel_mm3"].to_numpy(float)
+    frames = []
+    for st in structures:
+        names = sorted(m for m, s in models if s == st)
+        preds = {m: res[[f"p_im_bar_{model_key(m, st)}", f"x_egr_{model_key(m, st)}"]]
+                 .to_numpy(float) for m in names}
+        table = error_table(cycle, x, preds)
+        extra = []
+        for m in table["model"]:
+            starts, x_hat = models[(m, st)].rate_predictions(x, u, speed, fuel, horizon)
+            err = np.mean(np.abs(x_hat - x[starts + horizon]), axis=0)
+            free = preds[m]
+            extra.append({f"mean_abs_err_p_im_bar_h{horizon}": err[0],
+                          f"mean_abs_err_x_egr_h{horizon}": err[1],
+                          "freerun_min_p_im_bar": free[:, 0].min(),
+                          "freerun_max_p_im_bar": free[:, 0].max(),
+                          "freerun_min_x_egr": free[:, 1].min(),
+                          "freerun_max_x_egr": free[:, 1].max()})
+        table = pd.concat([table, pd.DataFrame(extra)], axis=1)
+        table.insert(0, "structure", st)
+        frames.append(table)
+    return pd.concat(frames, ignore_index=True)

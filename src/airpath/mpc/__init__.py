@@ -9,6 +9,7 @@
 from airpath.mpc.config import DEFAULT_OSQP, MPCConfig, MPCWeights
 from airpath.mpc.controller import RateBasedMPC, StepDiagnostics
 from airpath.mpc.model import (
+    MODEL_STRUCTURE,
     augmented_model,
     condensed_cost,
     error_model,
@@ -23,6 +24,7 @@ from airpath.mpc.model import (
 
 __all__ = [
     "DEFAULT_OSQP",
+    "MODEL_STRUCTURE",
     "MPCConfig",
     "MPCWeights",
     "RateBasedMPC",

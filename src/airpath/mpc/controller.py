@@ -20,6 +20,7 @@ from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc.config import MPCConfig, MPCWeights
 from airpath.mpc.kernels import fill_vectors, interp_model, read_solution, refresh_values
+from airpath.mpc.model import MODEL_STRUCTURE
 from airpath.mpc.qp import SparseQPStructure, default_scaling
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
@@ -109,6 +110,10 @@ class RateBasedMPC:
     def __init__(self, lpv: LPVModel, cfg: MPCConfig, weights: MPCWeights):
         if lpv.n_inputs not in (2, 3):
             raise InputError(lpv.name or "LPV model", "B", "2 or 3 inputs", lpv.n_inputs)
+        if lpv.structure.name != MODEL_STRUCTURE:
+            raise InputError(lpv.name or "LPV model", "structure",
+                             f"the {MODEL_STRUCTURE!r} structure this QP is written for",
+                             lpv.structure.spec)
         if not isinstance(cfg, MPCConfig):
             raise InputError("RateBasedMPC", "cfg", "an MPCConfig", type(cfg).__name__)
         self.lpv = lpv

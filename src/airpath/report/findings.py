@@ -217,10 +217,19 @@ def _better(fid: str, claim: str, study: str, table: pd.DataFrame | None, cycle:
     return Finding(fid, claim, study, value, ok, criterion, note)
 
 
+def _by_structure(table: pd.DataFrame | None) -> list[tuple[str, pd.DataFrame | None]]:
+    """A validation table's blocks per model structure, in table order ('' if it has none)."""
+    if table is None or "structure" not in table.columns:
+        return [("", table)]
+    return [(st, table[table.structure == st]) for st in table.structure.unique()]
+
+
 def model_validation_findings(tables: Mapping[str, pd.DataFrame | None],
                               margin_pct: float = BETTER_MARGIN_PCT) -> list[Finding]:
     """Findings 2 (Models B and C predict p_im better than A) and 3 (Model C predicts x_egr
-    better than A), one row per cycle (the study's cycle, FTP, and this run's cycles)."""
+    better than A), one row per cycle (the study's cycle, FTP, and this run's cycles) and
+    model structure (the structure of record first), then S (the delayed structure predicts
+    both outputs 50 steps ahead better than the first-order one, for every model)."""
     def label(m):
         return f"Model {m}"
 
@@ -233,18 +242,45 @@ def model_validation_findings(tables: Mapping[str, pd.DataFrame | None],
             s = STUDY_TABLE_I[ref_cycle]
             study = ", ".join(f"{label(n)} {_pct(s[n][output])}" for n in names)
             study += f" (Table I, {ref_cycle.upper()})"
-            c = f"{claim} [{cycle.upper()}]"
             if cycle not in tables:
-                out.append(_not_tested(fid, c, study, _missing_cycle_reason(cycle, tables)))
+                out.append(_not_tested(fid, f"{claim} [{cycle.upper()}]", study,
+                                       _missing_cycle_reason(cycle, tables)))
                 continue
-            f = _better(fid, c, study, tables[cycle], cycle, "model", "A", names, output,
-                        margin_pct, label, "model validation table")
-            if ref_cycle != cycle and f.holds is not None:
-                extra = f"study number is over the FTP; this run validates over {cycle.upper()}"
-                f = Finding(f.id, f.claim, f.study, f.this_run, f.holds, f.criterion,
-                            "; ".join(x for x in (f.note, extra) if x))
-            out.append(f)
+            for structure, block in _by_structure(tables[cycle]):
+                where = cycle.upper() + (f", {structure} structure" if structure else "")
+                f = _better(fid, f"{claim} [{where}]", study, block, cycle, "model", "A", names,
+                            output, margin_pct, label, "model validation table")
+                if ref_cycle != cycle and f.holds is not None:
+                    extra = (f"study number is over the FTP; this run validates over "
+                             f"{cycle.upper()}")
+                    f = Finding(f.id, f.claim, f.study, f.this_run, f.holds, f.criterion,
+                                "; ".join(x for x in (f.note, extra) if x))
+                out.append(f)
+    out += [_structure_finding(cycle, t) for cycle, t in sorted(tables.items())]
     return out
+
+
+def _structure_finding(cycle: str, table: pd.DataFrame | None) -> Finding:
+    claim = (f"The delayed structure predicts p_im and x_egr 1 s ahead better than the study's "
+             f"first-order one, for every model [{cycle.upper()}]")
+    study = "— (the study identifies first-order models only)"
+    cols = {"p_im": "mean_abs_err_p_im_bar_h50", "x_egr": "mean_abs_err_x_egr_h50"}
+    k = "mean 50-step-ahead |error| of each model's delayed structure below its first order's"
+    need = {"structure", *cols.values()}
+    if table is None or not need <= set(table.columns):
+        return _not_tested("S", claim, study, "no per-structure 50-step-ahead errors", k)
+    t = table.set_index(["structure", "model"])
+    parts, failing = [], []
+    for m in sorted(table.model.unique()):
+        if ("delayed", m) not in t.index or ("first_order", m) not in t.index:
+            return _not_tested("S", claim, study, f"Model {m} lacks a structure", k)
+        ch = {o: _change_pct(float(t.loc[("delayed", m), c]), float(t.loc[("first_order", m), c]))
+              for o, c in cols.items()}
+        parts.append(f"Model {m} p_im {_pct(ch['p_im'])}, x_egr {_pct(ch['x_egr'])}")
+        if not all(v < 0 for v in ch.values()):
+            failing.append(f"Model {m}")
+    return Finding("S", claim, study, "; ".join(parts) + " vs first order", not failing, k,
+                   f"not met by {', '.join(failing)}" if failing else "")
 
 
 # ---------------------------------------------------------------------------------------------

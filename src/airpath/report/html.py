@@ -32,8 +32,10 @@ DONE_RE = re.compile(r"\b(\S+) done in ([0-9]+(?:\.[0-9]*)?(?:[eE][-+]?[0-9]+)?)
 
 # Captions of the known artefacts (regex on the file stem -> caption; {0} = the cycle).
 TABLE_CAPTIONS = (
-    (r"model_validation_(\w+)", "Open-loop validation of LPV Models A, B, C over the {0} "
-                                "(the study's Table I, there over the FTP)"),
+    (r"model_validation_(\w+)", "Open-loop validation of LPV Models A, B, C over the {0} in "
+                                "both structures (the study's Table I, there over the FTP, "
+                                "first order only), with the 50-step-ahead (1 s) errors the "
+                                "MPC depends on and the range of each free run"),
     (r"closed_loop_(\w+)", "Closed-loop tracking, solve times and constraint violations over "
                            "the {0} (the study's Tables II/III)"),
     (r"tip_in_out", "Fuel tip-in / tip-out at constant speed (the study's Fig. 9)"),
@@ -48,6 +50,9 @@ FIGURE_CAPTIONS = (
                          "speed, p_im and the VGT-to-p_im gain over the grid"),
     (r"ident_validation_point", "Per-point identification validation, Models A and C "
                                 "(the study's Figs. 4-5)"),
+    (r"ident_ahead_prediction", "Measured response to the validation inputs against the "
+                                "first-order and the delayed structure's 1 s-ahead predictions "
+                                "(the MPC's horizon), at a low-load and a high-load point"),
     (r"model_validation_(\w+)", "Open-loop validation of the LPV models over the {0} "
                                 "(the study's Fig. 6, there over the FTP)"),
     (r"tuning_regions", "Calibration regions (the study's Fig. 7)"),
