@@ -92,8 +92,11 @@ ident:
   max_delay_samples: 5         # delayed structure search: per input a delay 0..5 samples,
   max_taps: 2                  #   1..2 taps, and 1..2 state lags
   max_state_lags: 2
-  ridge_lambdas: [0.0, 0.001, 0.01, 0.1, 1.0]  # ridge toward the grid neighbours' estimate
-  ridge_margin: 0.01           # keep a ridge only if it lowers the validation error > 1 %
+  ridge_lambdas: [0.0, 0.001, 0.01, 0.1, 1.0]  # ridge toward the neighbours' estimate (zero
+                               # coupling); the strongest within ridge_margin of the best
+  ridge_margin: 0.01           #   validation error is kept (docs/identification-ridge.md)
+  ridge_scales: [0.1, 0.05, 5.0, 5.0, 5.0]  # deviations the model is used at: p_im [bar],
+                               # x_egr [-], EGR [%], VGT [%], fuel [mm3]
 
 validation:                    # open loop over each cycle (the study's Table I)
   perturbation_fraction: 0.05  # +-5 % random perturbation of EGR and VGT at every step

@@ -124,7 +124,9 @@ def test_refinement_removes_measurement_noise_bias(m):
     noise = np.array([3e-3, 1e-3])
     xt, ut = simulate(m, 6, meas_noise=noise)
     xv, uv = simulate(m, 7, meas_noise=noise)
-    res = ident(m, xt, ut, xv, uv, refine="auto")
+    # scored on the free run alone: with 3 mbar of sensor noise a 50-step prediction from the
+    # measured (noisy) state is noise-dominated for any estimate
+    res = ident(m, xt, ut, xv, uv, refine="auto", score="freerun")
     err_arx = np.abs(res.A_arx - A_TRUE).max()
     err_ref = np.abs(res.A - A_TRUE).max()
     # equation error with noisy regressors biases ARX; output error does not

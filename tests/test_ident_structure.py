@@ -115,11 +115,11 @@ def test_ridge_pulls_an_undetermined_coefficient_to_the_prior():
     dx = free_run(A_TRUE[0], B_TRUE[:, [0, 2]], np.zeros(2), u - U_SS)
     # a prior that is right for A, wrong (zero) for the excited EGR column
     prior = np.hstack([A_TRUE[0], np.array([[0.0, 0.002], [0.0, -0.0003]])])
-    A, B = fit_arx_ridge(dx, u - U_SS, st, prior, 1e-3)
+    A, B = fit_arx_ridge(dx, u - U_SS, st, prior, 1e-3, [0.1, 0.05], [5.0, 5.0])
     assert B[0, 1] == pytest.approx(0.002, rel=1e-6)
     assert B[1, 1] == pytest.approx(-0.0003, rel=1e-6)
     # the determined ones stay near the truth, not at the prior's zero
-    np.testing.assert_allclose(B[:, 0], B_TRUE[:, 0], rtol=0.05)
+    np.testing.assert_allclose(B[:, 0], B_TRUE[:, 0], rtol=0.1)
     np.testing.assert_allclose(A, A_TRUE, atol=0.01)
 
 

@@ -176,6 +176,11 @@ properties:
         minItems: 1
         items: {$ref: "#/definitions/nonnegative"}
       ridge_margin: {type: number, minimum: 0, exclusiveMaximum: 1}
+      ridge_scales:
+        type: array
+        minItems: 5
+        maxItems: 5
+        items: {$ref: "#/definitions/positive"}
   validation:
     type: object
     additionalProperties: false

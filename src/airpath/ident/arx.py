@@ -8,7 +8,8 @@ Per state i the MISO regression of the model structure (``airpath.structure``) i
 implementations that must agree: ``fit_arx_lstsq`` (numpy.linalg.lstsq on the stacked
 regressors) and ``fit_arx_sysidentpy`` (sysidentpy FROLS, one MISO model per state, degree-1
 polynomial basis, ylag = na and the structure's input lags, LeastSquares estimator).
-``fit_arx_ridge`` adds a Tikhonov pull toward a prior where the data do not pin a coefficient.
+``fit_arx_ridge`` adds a Tikhonov pull toward a prior where the data do not pin a coefficient
+at the amplitude the model is used at.
 """
 
 from __future__ import annotations
@@ -85,32 +86,35 @@ def fit_arx_lstsq(dx: np.ndarray, du: np.ndarray, structure: ModelStructure | No
     return _shaped(theta.T, structure, dx.shape[1])
 
 
-def ridge_scales(phi: np.ndarray) -> tuple[np.ndarray, float]:
-    """Column norms D (c,) of Phi and the largest singular value of Phi D^-1: the ridge's units."""
-    norms = np.linalg.norm(phi, axis=0)
-    norms = np.where(norms > 0, norms, 1.0)
-    return norms, float(np.linalg.norm(phi / norms, 2))
+def regressor_scales(structure: ModelStructure, state_scales, input_scales) -> np.ndarray:
+    """Scale (c,) of every regressor column: the state's for dx lags, the input's for du lags."""
+    state_scales = np.asarray(state_scales, dtype=float)
+    input_scales = np.asarray(input_scales, dtype=float)
+    return np.concatenate([np.tile(state_scales, structure.na),
+                           [input_scales[q] for q, _ in structure.input_lags]])
 
 
-def fit_arx_ridge(dx, du, structure: ModelStructure, prior_rows: np.ndarray,
-                  lam: float) -> tuple[np.ndarray, np.ndarray]:
-    """Least squares with a Tikhonov pull toward a prior, per state row.
+def fit_arx_ridge(dx, du, structure: ModelStructure, prior_rows: np.ndarray, lam: float,
+                  state_scales, input_scales) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares with a Tikhonov pull toward a prior, in physical scales.
 
-    Minimises |Y - Phi theta|^2 + lam s_max^2 |D (theta - theta_prior)|^2 with D the column
-    norms of Phi (so the penalty is scale-free) and s_max the largest singular value of the
-    normalised Phi: well-determined directions (singular values near s_max) move by a factor
-    1 / (1 + lam) at most, poorly determined ones go to the prior. prior_rows (nx, 2 na + p)
+    With every regressor c divided by a fixed scale s_c (the deviation the model is used at,
+    e.g. 0.1 bar of p_im, 5 % of a valve: ``regressor_scales``) and state i by sy_i,
+    minimises sum_i |Y_i / sy_i - Phi S^-1 beta_i|^2 + lam n |beta_i - beta_prior,i|^2, with
+    beta_ic = theta_ic s_c / sy_i and n the number of rows. A regressor excited with an RMS
+    r_c keeps its coefficient while (r_c / s_c)^2 >> lam; one that hardly moved in the data
+    (p_im at low load: 3 mbar against 0.1 bar) goes to the prior. prior_rows (nx, 2 na + p)
     in the layout of ``structure.split_theta``; lam >= 0 (0: plain least squares).
     """
     phi, y = structure.regressors(dx, du)
-    norms, s_max = ridge_scales(phi)
-    phi_n = phi / norms
-    w = np.sqrt(lam) * s_max
-    beta0 = np.asarray(prior_rows, dtype=float).T * norms[:, None]   # (cols, nx)
-    lhs = np.vstack([phi_n, w * np.eye(phi_n.shape[1])])
-    rhs = np.vstack([y, w * beta0])
+    sc = regressor_scales(structure, state_scales, input_scales)
+    sy = np.asarray(state_scales, dtype=float)
+    w = np.sqrt(lam * phi.shape[0])
+    beta0 = np.asarray(prior_rows, dtype=float).T * sc[:, None] / sy[None, :]   # (cols, nx)
+    lhs = np.vstack([phi / sc, w * np.eye(phi.shape[1])])
+    rhs = np.vstack([y / sy, w * beta0])
     beta, *_ = np.linalg.lstsq(lhs, rhs, rcond=None)
-    return structure.split_theta((beta / norms[:, None]).T, dx.shape[1])
+    return structure.split_theta((beta * sy[None, :] / sc[:, None]).T, dx.shape[1])
 
 
 @cache

@@ -176,7 +176,7 @@ def identify_grid(data: pd.DataFrame, steady: pd.DataFrame, model: str, config: 
         for node, p in zip(nodes, point_data, strict=True):
             A, B = fit_arx_lstsq(p.dx_train, p.du_train, st)
             ls_rows[node] = np.hstack(list(A) + [B])
-        prior = neighbour_prior(ls_rows)
+        prior = neighbour_prior(ls_rows, st.na)
         for node, (r, xt, ut, xv, uv, x_ss, u_ss) in zip(nodes, series, strict=True):
             res = identify_point(xt, ut, xv, uv, x_ss, u_ss, speed_rpm=r.speed_rpm,
                                  fuel_mm3=r.fuel_mm3, config=config, label=model, structure=st,

@@ -26,7 +26,7 @@ from airpath.ident.arx import (
     fit_arx_lstsq,
     fit_arx_ridge,
     fit_arx_sysidentpy,
-    ridge_scales,
+    regressor_scales,
 )
 from airpath.ident.metrics import H_STEPS, point_errors
 from airpath.ident.refine import refine_free_run, state_scales
@@ -34,6 +34,7 @@ from airpath.lpv import STATE_NAMES, LocalModel, coefficient_columns, steady_sta
 from airpath.structure import STRUCTURE_NAMES, ModelStructure, spectral_radius_lags
 
 REFINE_MODES = ("off", "on", "auto")
+SCORES = {"freerun": ("freerun",), "freerun_h50": ("freerun", f"h{H_STEPS}")}
 ARX_BACKENDS = ("sysidentpy", "lstsq")
 
 
@@ -54,8 +55,14 @@ class IdentConfig:
     max_delay_samples, max_taps, max_state_lags: the search space of the delayed structure
         (per input a delay 0..max_delay_samples and 1..max_taps taps; 1..max_state_lags).
     ridge_lambdas: candidate ridge weights (relative, see ``arx.fit_arx_ridge``); 0 first.
-    ridge_margin: a ridge weight > 0 is kept only if it lowers the validation score by more
-        than this fraction (so a well-excited point keeps its least-squares estimate).
+    ridge_margin: the strongest ridge weight whose validation score is within this fraction
+        of the best candidate's is kept (a well-excited point, where any pull costs more,
+        keeps its least-squares estimate).
+    score: what the ridge weight and the refinement are chosen on, on the validation split:
+        "freerun" (the free-run error, what the study's Parameter Estimation fit minimises)
+        or "freerun_h50" (plus the 50-step-ahead error the MPC depends on; default).
+    ridge_scales: the deviations the model is used at, per state and input: p_im [bar],
+        x_egr [-], EGR [%], VGT [%], fuel [mm^3] (``arx.fit_arx_ridge``).
     """
 
     refine: str = "auto"
@@ -71,6 +78,8 @@ class IdentConfig:
     max_state_lags: int = 2
     ridge_lambdas: tuple = (0.0, 1e-3, 1e-2, 1e-1, 1.0)
     ridge_margin: float = 0.01
+    ridge_scales: tuple = (0.1, 0.05, 5.0, 5.0, 5.0)
+    score: str = "freerun_h50"
 
     def __post_init__(self):
         src = "ident config"
@@ -104,6 +113,13 @@ class IdentConfig:
         object.__setattr__(self, "ridge_lambdas", tuple(float(x) for x in lams))
         if not 0 <= self.ridge_margin < 1:
             raise InputError(src, "ridge_margin", "a fraction in [0, 1)", self.ridge_margin)
+        if self.score not in SCORES:
+            raise InputError(src, "score", f"one of {tuple(SCORES)}", self.score)
+        sc = tuple(self.ridge_scales)
+        if len(sc) != 5 or any(not (x > 0 and np.isfinite(x)) for x in sc):
+            raise InputError(src, "ridge_scales", "5 positive numbers (p_im, x_egr, EGR, VGT, "
+                             "fuel)", sc)
+        object.__setattr__(self, "ridge_scales", tuple(float(x) for x in sc))
 
     @classmethod
     def from_mapping(cls, cfg: Mapping | None, source: str = "ident config") -> IdentConfig:
@@ -349,19 +365,26 @@ def identify_point(
     scale = state_scales(dx)
 
     def score(A, B):
-        return validation_score(point_errors(A, B, x_ss, u_ss, x_va, u_va, structure=st), scale)
+        return validation_score(point_errors(A, B, x_ss, u_ss, x_va, u_va, structure=st), scale,
+                                SCORES[cfg.score])
 
-    # Ridge toward the prior: a weight is kept only if it clearly lowers the validation score.
+    # Ridge toward the prior: the strongest weight whose validation score is within
+    # ridge_margin of the best weight's. Where the data pin a coefficient down, pulling it
+    # costs validation error and the weight stays small; where they do not, the score does
+    # not care and the prior is taken (what the point's data cannot tell, its validation
+    # data cannot either, but a cycle far from the point can).
     A_arx, B_arx, lam_kept = A_ls, B_ls, 0.0
     score_ls = score_arx = score(A_ls, B_ls)
+    sy, su = np.array(cfg.ridge_scales[:2]), np.array(cfg.ridge_scales[2:2 + m])
     if prior is not None:
+        fits = [(0.0, A_ls, B_ls, score_ls)]
         for lam in cfg.ridge_lambdas[1:]:
-            A_r, B_r = fit_arx_ridge(dx, du, st, prior, lam)
-            if not spectral_radius_lags(A_r) < cfg.max_spectral_radius:
-                continue
-            s_r = score(A_r, B_r)
-            if s_r < score_arx and s_r < (1.0 - cfg.ridge_margin) * score_ls:
-                A_arx, B_arx, lam_kept, score_arx = A_r, B_r, lam, s_r
+            A_r, B_r = fit_arx_ridge(dx, du, st, prior, lam, sy, su)
+            if spectral_radius_lags(A_r) < cfg.max_spectral_radius:
+                fits.append((lam, A_r, B_r, score(A_r, B_r)))
+        best = min(f[3] for f in fits)
+        lam_kept, A_arx, B_arx, score_arx = max(
+            (f for f in fits if f[3] <= (1.0 + cfg.ridge_margin) * best), key=lambda f: f[0])
     rho_arx = spectral_radius_lags(A_arx)
 
     A, B, estimator, refinement = A_arx, B_arx, "arx", "off"
@@ -370,9 +393,10 @@ def identify_point(
         U = st.lagged_inputs(du)
         pen = None
         if lam_kept > 0:
-            # the ridge's penalty in the free-run residual's units (per state row / scale_i)
-            norms, s_max = ridge_scales(st.regressors(dx, du)[0])
-            w_rows = np.sqrt(lam_kept) * s_max * norms[None, :] / scale[:, None]
+            # the ridge's penalty in the free-run residual's units (state i over scale_i)
+            sc = regressor_scales(st, sy, su)
+            n_rows = dx.shape[0] - st.history
+            w_rows = np.sqrt(lam_kept * n_rows) * sc[None, :] / scale[:, None]
             w = np.concatenate([
                 np.stack([w_rows[:, a * 2:(a + 1) * 2] for a in range(st.na)]).ravel(),
                 w_rows[:, 2 * st.na:].ravel()])

@@ -84,13 +84,26 @@ def select_structure(points: Sequence[PointData], n_inputs: int, max_delay: int,
     return best, scores
 
 
-def neighbour_prior(rows_by_node: dict[tuple[int, int], np.ndarray]) -> dict:
-    """Per node (i_speed, j_fuel), the median of its grid neighbours' coefficient rows (up to
-    8 around it, itself excluded): what bilinear interpolation between the nodes assumes a
-    coefficient is where the node's own data do not pin it down."""
+def neighbour_prior(rows_by_node: dict[tuple[int, int], np.ndarray], na: int = 1,
+                    nx: int = 2) -> dict:
+    """Per node (i_speed, j_fuel), the prior coefficient rows (nx, na nx + p) of its ridge: the
+    median of its grid neighbours' rows (up to 8 around it, itself excluded), what bilinear
+    interpolation between the nodes assumes a coefficient is; the couplings between the
+    states (off-diagonal A_a entries) zero. Why zero: at low load p_im hardly moves in the
+    excitation, so p_im's effect on x_egr is not in the data of a whole column of the grid
+    (neighbours agree on a value the data do not support), while over a cycle p_im is 1 bar
+    away from such a point and a spurious coupling throws x_egr out of [0, 1]."""
+    off = np.zeros((nx, na * nx), dtype=bool)
+    for a in range(na):
+        off[:, a * nx:(a + 1) * nx] = ~np.eye(nx, dtype=bool)
     prior = {}
     for (i, j) in rows_by_node:
         nb = [rows_by_node[(i + a, j + b)] for a in (-1, 0, 1) for b in (-1, 0, 1)
               if (a, b) != (0, 0) and (i + a, j + b) in rows_by_node]
-        prior[(i, j)] = np.median(np.stack(nb), axis=0) if nb else None
+        if not nb:
+            prior[(i, j)] = None
+            continue
+        p = np.median(np.stack(nb), axis=0)
+        p[:, :na * nx][off] = 0.0
+        prior[(i, j)] = p
     return prior
