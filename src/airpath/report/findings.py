@@ -257,7 +257,33 @@ def model_validation_findings(tables: Mapping[str, pd.DataFrame | None],
                                 "; ".join(x for x in (f.note, extra) if x))
                 out.append(f)
     out += [_structure_finding(cycle, t) for cycle, t in sorted(tables.items())]
+    out += [_range_finding(cycle, t) for cycle, t in sorted(tables.items())]
     return out
+
+
+#: Physical range an LPV model's free run over a cycle must stay in (issue 12).
+FREE_RUN_RANGE = {"x_egr": (-0.05, 1.0), "p_im_bar": (0.8, 4.0)}
+
+
+def _range_finding(cycle: str, table: pd.DataFrame | None) -> Finding:
+    claim = (f"Every LPV model's free run stays in the physical range: x_egr in [-0.05, 1], "
+             f"p_im in [0.8, 4] bar [{cycle.upper()}]")
+    study = "— (not reported in the study)"
+    k = "min and max of each model's (and structure's) free-run prediction over the window"
+    cols = [f"freerun_{e}_{s}" for s in FREE_RUN_RANGE for e in ("min", "max")]
+    if table is None or not set(cols) <= set(table.columns):
+        return _not_tested("R", claim, study, "no free-run ranges in the validation table", k)
+    parts, failing = [], []
+    for _, r in table.iterrows():
+        name = f"Model {r.model}" + (f" ({r.structure})" if "structure" in r else "")
+        bad = [f"{s} {_num(r[f'freerun_min_{s}'])}..{_num(r[f'freerun_max_{s}'])}"
+               for s, (lo, hi) in FREE_RUN_RANGE.items()
+               if not (r[f"freerun_min_{s}"] >= lo and r[f"freerun_max_{s}"] <= hi)]
+        parts.append(f"{name} x_egr {_num(r.freerun_min_x_egr)}..{_num(r.freerun_max_x_egr)}")
+        if bad:
+            failing.append(f"{name}: {', '.join(bad)}")
+    return Finding("R", claim, study, "; ".join(parts), not failing, k,
+                   ("outside: " + "; ".join(failing)) if failing else "")
 
 
 def _structure_finding(cycle: str, table: pd.DataFrame | None) -> Finding:
