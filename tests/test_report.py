@@ -285,3 +285,33 @@ def test_ecu_note_scales_the_measured_step_times():
     assert "median of 10-50 %" in note and "p99 of 20-100 %" in note
     assert "ff_only" not in note and "3 QP fallbacks" in note
     assert ecu_note({"closed_loop_whtc": table[table.controller == "ff_only"]}) == ""
+
+
+def _validation_rows(delayed_h50_p_im, x_egr_max):
+    rows = []
+    for st, h50 in (("delayed", delayed_h50_p_im), ("first_order", 0.010)):
+        for m in ("A", "B", "C"):
+            rows.append({"structure": st, "cycle": "whtc", "model": m,
+                         "mean_abs_err_p_im_bar": 0.03, "mean_abs_err_x_egr": 0.01,
+                         "mean_abs_err_p_im_bar_h50": h50,
+                         "mean_abs_err_x_egr_h50": 0.004 if st == "delayed" else 0.005,
+                         "freerun_min_p_im_bar": 1.0, "freerun_max_p_im_bar": 2.5,
+                         "freerun_min_x_egr": 0.0, "freerun_max_x_egr": x_egr_max,
+                         "time_constant_p_im_s": 0.6, "time_constant_x_egr_s": 0.09})
+    return pd.DataFrame(rows)
+
+
+def test_structure_and_range_findings_follow_the_table():
+    from airpath.report.findings import model_validation_findings
+
+    def by_id(t):
+        return {f.id: f for f in model_validation_findings({"whtc": t})}
+
+    good = by_id(_validation_rows(0.008, 0.5))
+    assert good["S"].holds and good["R"].holds
+    bad = by_id(_validation_rows(0.012, 1.3))
+    assert bad["S"].holds is False and "time constant" in bad["S"].note
+    assert bad["R"].holds is False and "1.3" in bad["R"].note
+    # findings 2/3 are evaluated per structure
+    assert sum(f.id == "2" and "delayed structure" in f.claim for f in
+               model_validation_findings({"whtc": _validation_rows(0.008, 0.5)})) == 1

@@ -25,7 +25,8 @@ def main(log, smk):
     res = open_loop_validation(params, traj, {model_key(*k): v for k, v in models.items()},
                                val["perturbation_fraction"], val["seed"], num["dt_control_s"],
                                num["substeps"])
-    table = validation_table(smk.wildcards.cycle, res, models, structures)
+    table = validation_table(smk.wildcards.cycle, res, models, structures,
+                             dt_s=num["dt_control_s"])
     log.info("%s, %d samples:\n%s", smk.wildcards.cycle, len(res), table.to_string())
     write_parquet(res, smk.output.series, metadata={"structure_of_record": record})
     write_csv(table, smk.output.table)

@@ -66,8 +66,17 @@ def model_key(model: str, structure: str) -> str:
     return f"{model}_{structure}"
 
 
+def median_time_constants_s(lpv: LPVModel, dt_s: float) -> np.ndarray:
+    """Median over the nodes of each state's own time constant -dt / ln(A_ii) [s] (2,), from
+    the lag-one diagonal (NaN where A_ii is not in (0, 1))."""
+    diag = np.diagonal(lpv.A, axis1=-2, axis2=-1).reshape(-1, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.where((diag > 0) & (diag < 1), -dt_s / np.log(diag), np.nan)
+    return np.nanmedian(tau, axis=0)
+
+
 def validation_table(cycle: str, res: pd.DataFrame, models: dict[tuple[str, str], LPVModel],
-                     structures, horizon: int = H_STEPS) -> pd.DataFrame:
+                     structures, horizon: int = H_STEPS, dt_s: float = 0.02) -> pd.DataFrame:
     """Table I per structure, plus what the MPC asks of a model and the free-run range.
 
     res: ``open_loop_validation`` output whose model columns are ``model_key(model,
@@ -76,7 +85,9 @@ def validation_table(cycle: str, res: pd.DataFrame, models: dict[tuple[str, str]
     structure), then mean_abs_err_p_im_bar_h50 / mean_abs_err_x_egr_h50: the rate-based
     prediction ``horizon`` steps ahead from every sample (``LPVModel.rate_predictions``, the
     plant's states and inputs), and freerun_{min,max}_{p_im_bar,x_egr}: the range of the free
-    run. Columns: structure, then ``metrics.TABLE_COLUMNS``, then those.
+    run, and time_constant_{p_im,x_egr}_s: the median over the nodes of each state's own
+    time constant (``median_time_constants_s``). Columns: structure, then
+    ``metrics.TABLE_COLUMNS``, then those.
     """
     x = res[["p_im_bar", "x_egr"]].to_numpy(float)
     u = res[["u_egr_pct", "u_vgt_pct", "fuel_mm3"]].to_numpy(float)
@@ -92,12 +103,14 @@ def validation_table(cycle: str, res: pd.DataFrame, models: dict[tuple[str, str]
             starts, x_hat = models[(m, st)].rate_predictions(x, u, speed, fuel, horizon)
             err = np.mean(np.abs(x_hat - x[starts + horizon]), axis=0)
             free = preds[m]
+            tau = median_time_constants_s(models[(m, st)], dt_s)
             extra.append({f"mean_abs_err_p_im_bar_h{horizon}": err[0],
                           f"mean_abs_err_x_egr_h{horizon}": err[1],
                           "freerun_min_p_im_bar": free[:, 0].min(),
                           "freerun_max_p_im_bar": free[:, 0].max(),
                           "freerun_min_x_egr": free[:, 1].min(),
-                          "freerun_max_x_egr": free[:, 1].max()})
+                          "freerun_max_x_egr": free[:, 1].max(),
+                          "time_constant_p_im_s": tau[0], "time_constant_x_egr_s": tau[1]})
         table = pd.concat([table, pd.DataFrame(extra)], axis=1)
         table.insert(0, "structure", st)
         frames.append(table)

@@ -261,6 +261,8 @@ def model_validation_findings(tables: Mapping[str, pd.DataFrame | None],
     return out
 
 
+#: The plant's actuator transport delays [s] (tau_dvgt, tau_degr of the published set).
+ACTUATOR_DELAYS_S = (0.040, 0.065)
 #: Physical range an LPV model's free run over a cycle must stay in (issue 12).
 FREE_RUN_RANGE = {"x_egr": (-0.05, 1.0), "p_im_bar": (0.8, 4.0)}
 
@@ -305,8 +307,18 @@ def _structure_finding(cycle: str, table: pd.DataFrame | None) -> Finding:
         parts.append(f"Model {m} p_im {_pct(ch['p_im'])}, x_egr {_pct(ch['x_egr'])}")
         if not all(v < 0 for v in ch.values()):
             failing.append(f"Model {m}")
-    return Finding("S", claim, study, "; ".join(parts) + " vs first order", not failing, k,
-                   f"not met by {', '.join(failing)}" if failing else "")
+    note = f"not met by {', '.join(failing)}" if failing else ""
+    if failing and {"time_constant_p_im_s", "time_constant_x_egr_s"} <= set(table.columns):
+        fo = table[table.structure == "first_order"]
+        tp, tx = fo.time_constant_p_im_s.median(), fo.time_constant_x_egr_s.median()
+        lo, hi = ACTUATOR_DELAYS_S
+        note += (f". Why: the plant's actuator delays ({1e3 * lo:.0f}-{1e3 * hi:.0f} ms) are "
+                 f"up to {100 * hi / tx:.0f} % of x_egr's own time constant ({_num(tx)} s, "
+                 f"median over the nodes) but {100 * hi / tp:.0f} % of p_im's ({_num(tp)} s): "
+                 "the delays decide x_egr's "
+                 "1 s-ahead prediction, while p_im's is set by the turbocharger's lag and the "
+                 "operating point moving within the second, which neither structure has")
+    return Finding("S", claim, study, "; ".join(parts) + " vs first order", not failing, k, note)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -84,7 +84,7 @@ def ahead_prediction_figure(data: pd.DataFrame, rows: pd.DataFrame, model: str,
     ``horizon`` steps (1 s) ahead, as the MPC predicts (rate form, from the measured state at
     t - 1 s), at a few grid points (columns): what the MPC sees of each structure."""
     fig, ax = figure(2, len(points), width_in=5.0 * len(points), height_in=5.5, sharex=True)
-    styles = {"first_order": ("tab:orange", "--"), "delayed": (COLORS[model], "-")}
+    styles = {"first_order": ("tab:gray", "--"), "delayed": ("tab:blue", "-")}
     for j, (speed_rpm, fuel_mm3) in enumerate(points):
         pt, m = _validation_split(data, model, speed_rpm, fuel_mm3)
         x = pt[list(STATE_COLUMNS)].to_numpy()
@@ -104,11 +104,12 @@ def ahead_prediction_figure(data: pd.DataFrame, rows: pd.DataFrame, model: str,
                               lw=0.8, label=f"{structure} ({st.spec}): mean |e| {err:.4f}")
         for i in range(2):
             ax[i, j].legend(loc="best", fontsize=7)
-        ax[0, j].set_title(f"Model {model}, {speed_rpm:g} rpm, {fuel_mm3:g} mm$^3$/stroke: "
-                           f"{horizon}-step-ahead prediction")
+        ax[0, j].set_title(f"Model {model}, {speed_rpm:g} rpm, {fuel_mm3:g} mm$^3$")
         ax[1, j].set_xlabel("time [s]")
     ax[0, 0].set_ylabel("$p_{im}$ [bar]")
     ax[1, 0].set_ylabel("$x_{egr}$ [%]")
+    fig.suptitle(f"Validation split: measured response and the {horizon}-step-ahead (1 s) "
+                 "predictions of the rate-based model, as the MPC predicts")
     save(fig, png_path)
 
 
