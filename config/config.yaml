@@ -97,6 +97,8 @@ ident:
   ridge_margin: 0.01           #   validation error is kept (docs/identification-ridge.md)
   ridge_scales: [0.1, 0.05, 5.0, 5.0, 5.0]  # deviations the model is used at: p_im [bar],
                                # x_egr [-], EGR [%], VGT [%], fuel [mm3]
+  score: h50                   # ridge weight and refinement chosen on: h50 (1 s-ahead error,
+                               # the MPC's) | freerun (the study's) | freerun_h50
 
 validation:                    # open loop over each cycle (the study's Table I)
   perturbation_fraction: 0.05  # +-5 % random perturbation of EGR and VGT at every step

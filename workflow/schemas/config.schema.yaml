@@ -176,6 +176,7 @@ properties:
         minItems: 1
         items: {$ref: "#/definitions/nonnegative"}
       ridge_margin: {type: number, minimum: 0, exclusiveMaximum: 1}
+      score: {enum: [h50, freerun, freerun_h50]}
       ridge_scales:
         type: array
         minItems: 5

@@ -34,7 +34,7 @@ from airpath.lpv import STATE_NAMES, LocalModel, coefficient_columns, steady_sta
 from airpath.structure import STRUCTURE_NAMES, ModelStructure, spectral_radius_lags
 
 REFINE_MODES = ("off", "on", "auto")
-SCORES = {"freerun": ("freerun",), "freerun_h50": ("freerun", f"h{H_STEPS}")}
+SCORES = {"freerun": ("freerun",), "freerun_h50": ("freerun", f"h{H_STEPS}"), "h50": (f"h{H_STEPS}",)}
 ARX_BACKENDS = ("sysidentpy", "lstsq")
 
 
@@ -59,8 +59,9 @@ class IdentConfig:
         of the best candidate's is kept (a well-excited point, where any pull costs more,
         keeps its least-squares estimate).
     score: what the ridge weight and the refinement are chosen on, on the validation split:
-        "freerun" (the free-run error, what the study's Parameter Estimation fit minimises)
-        or "freerun_h50" (plus the 50-step-ahead error the MPC depends on; default).
+        "h50" (the 50-step-ahead error, what the MPC predicts with; default), "freerun" (the
+        free-run error, what the study's Parameter Estimation fit minimises) or
+        "freerun_h50" (both).
     ridge_scales: the deviations the model is used at, per state and input: p_im [bar],
         x_egr [-], EGR [%], VGT [%], fuel [mm^3] (``arx.fit_arx_ridge``).
     """
@@ -79,7 +80,7 @@ class IdentConfig:
     ridge_lambdas: tuple = (0.0, 1e-3, 1e-2, 1e-1, 1.0)
     ridge_margin: float = 0.01
     ridge_scales: tuple = (0.1, 0.05, 5.0, 5.0, 5.0)
-    score: str = "freerun_h50"
+    score: str = "h50"
 
     def __post_init__(self):
         src = "ident config"
