@@ -26,6 +26,20 @@ from airpath.tuning.search import TuningResult
 
 CASES = ("rise", "fall")
 OUTPUT_NAMES = ("p_im", "x_egr")
+# The order of the searched values in the optimiser's vector (and of the weights' columns): fixed
+# here, never the config's key order, so the same values in any order tune alike.
+MPC_SEARCH_NAMES = ("q_p_im", "x_egr_priority", "r_egr", "r_vgt")
+PI_SEARCH_NAMES = ("kp_vgt", "ki_vgt", "kp_egr", "ki_egr")
+
+
+def search_order(names) -> tuple[str, ...]:
+    """``names`` (e.g. the keys of a start_log10 mapping) in the fixed order of the MPC or PI
+    search when they are exactly its names, else sorted."""
+    names = tuple(names)
+    for known in (MPC_SEARCH_NAMES, PI_SEARCH_NAMES):
+        if sorted(names) == sorted(known):
+            return known
+    return tuple(sorted(names))
 
 
 @dataclass(frozen=True)
@@ -180,7 +194,7 @@ def tune_region(params: EngineParams, maps: OperatingMaps, points: list[Operatin
     evaluate = make_evaluate(params, cases, make_controller, desired, dt_s, substeps,
                              min_step=tuning_cfg.get("min_step"))
     search = tuning_cfg["search"]
-    names = tuple(start_log10)
+    names = search_order(start_log10)
     return tune_weights(evaluate, spec, start_log10, {k: tuple(v) for k, v in bounds_log10.items()},
                         max_evaluations=search["max_evaluations"], seed=search["seed"],
                         method=search["method"], log=log, label=label, names=names,

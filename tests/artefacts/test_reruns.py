@@ -1,7 +1,8 @@
 """Incremental reruns, planned by Snakemake dry runs over the completed study (its results folder
 and the metadata in .snakemake/): changing an MPC weight or the horizon reruns tuning, closed
 loop, tables and report but no excitation or identification job; changing an engine parameter
-reruns everything; no change reruns nothing.
+reruns everything; no change reruns nothing, and neither does the same config with its keys in
+another order.
 
 Each case writes one changed value to a temporary YAML file and merges it last:
     snakemake -n --cores 2 --configfile <AIRPATH_CONFIG> <change.yaml>
@@ -110,11 +111,11 @@ def dry_run(study, run_snakemake, tmp_path_factory):
     """dry_run(change=None, triggers=None, extra=()) -> the Plan of
     `snakemake -n --cores 2 --configfile <AIRPATH_CONFIG> [<change.yaml>]`."""
 
-    def plan(change: dict | None = None, triggers=None, extra=()) -> Plan:
+    def plan(change: dict | None = None, triggers=None, extra=(), sort_keys=True) -> Plan:
         configs = [str(study.config_file)]
         if change is not None:
             f = tmp_path_factory.mktemp("change") / "change.yaml"
-            f.write_text(yaml.safe_dump(change))
+            f.write_text(yaml.safe_dump(change, sort_keys=sort_keys))
             configs.append(str(f))
         args = ["-n", "--cores", "2", "--workflow-profile", "none", *extra]
         if triggers:
@@ -180,6 +181,33 @@ def lookup(config: dict, path: str):
 def test_no_change_plans_nothing(dry_run):
     plan = dry_run()
     assert not plan.jobs, (f"a dry run without any change plans jobs (all rerun triggers):\n"
+                           f"{plan.describe()}")
+    assert "Nothing to be done" in plan.text
+
+
+def reversed_keys(value):
+    """The same config with every mapping's keys in reverse order, at every depth."""
+    if isinstance(value, dict):
+        return {k: reversed_keys(value[k]) for k in reversed(list(value))}
+    if isinstance(value, list):
+        return [reversed_keys(v) for v in value]
+    return value
+
+
+@pytest.mark.parametrize("order", ["reversed", "sorted"])
+def test_same_config_in_another_key_order_plans_nothing(study, dry_run, order):
+    """The study's whole effective config written back with every mapping's keys reversed (or
+    sorted, as a YAML tool writes it) and merged last: the same values, so nothing reruns under
+    every rerun trigger (the params reach the rules key-sorted, workflow/rules/common.smk)."""
+    full = study.config
+    if order == "reversed":
+        change, sort_keys = reversed_keys(full), False
+        assert list(change) == list(reversed(list(full)))
+        assert list(change["mpc"]) == list(reversed(list(full["mpc"])))
+    else:
+        change, sort_keys = full, True
+    plan = dry_run(change, sort_keys=sort_keys)
+    assert not plan.jobs, (f"the same config with its keys {order} plans jobs:\n"
                            f"{plan.describe()}")
     assert "Nothing to be done" in plan.text
 

@@ -14,10 +14,10 @@ rule closed_loop:
     output:
         res("closed_loop/{cycle}/{controller}.parquet"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
         mpc=controller_params,
-        window_s=config["closed_loop"]["window_s"],
+        window_s=canonical(config["closed_loop"]["window_s"]),
     resources:
         mem_mb=1500,
         runtime=30,
@@ -35,7 +35,7 @@ rule closed_loop_table:
     output:
         res("tables/closed_loop_{cycle}.csv"),
     params:
-        mpc=config["mpc"],
+        mpc=canonical(config["mpc"]),
     log:
         res("logs/tables/closed_loop_{cycle}.log"),
     conda:
@@ -55,11 +55,11 @@ rule tip_in_out:
         series=res("closed_loop/tip_in_out.parquet"),
         table=res("tables/tip_in_out.csv"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        mpc=config["mpc"],
-        tip=config["closed_loop"]["tip_in_out"],
-        desired=config["tuning"]["desired"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical(config["mpc"]),
+        tip=canonical(config["closed_loop"]["tip_in_out"]),
+        desired=canonical(config["tuning"]["desired"]),
     log:
         res("logs/closed_loop/tip_in_out.log"),
     conda:

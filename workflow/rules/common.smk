@@ -1,4 +1,5 @@
-# Shared definitions: config checks beyond the schema, and the results folder.
+# Shared definitions: config checks beyond the schema, the results folder, the canonical form of
+# config values for params:.
 import os
 
 from airpath.config import check_config
@@ -10,6 +11,8 @@ for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
 # The message names every config file merged into this run (defaults first, overrides after).
 check_config(config, source=" + ".join(map(str, workflow.configfiles)) or "config")
 
+
+
 CYCLES = sorted(config["cycles"])
 RESULTS = config["results_dir"]
 MODELS = ["A", "B", "C"]
@@ -18,6 +21,20 @@ MODELS = ["A", "B", "C"]
 def res(path):
     """A path under the results folder (config results_dir); wildcards pass through."""
     return f"{RESULTS}/{path}"
+
+
+def canonical(value):
+    """A copy of a config value whose mappings have their keys sorted, at every depth (lists keep
+    their order). Every value that reaches `params:` goes through this: Snakemake compares params
+    by their repr, in which a dict's key order counts, and the order of a merged config follows
+    the config files (an override written back by a tool that sorts keys would otherwise rerun
+    the whole study with the same values). The scripts then also see one order whatever the
+    files' order."""
+    if isinstance(value, dict):
+        return {str(k): canonical(value[k]) for k in sorted(value, key=str)}
+    if isinstance(value, (list, tuple)):
+        return [canonical(v) for v in value]
+    return value
 
 CONTROLLERS = config["closed_loop"]["controllers"]
 
@@ -51,9 +68,9 @@ def controller_params(wc):
     """The config a controller is built from: MPC settings for the MPCs, the input bounds for the
     PI, nothing for feed-forward only (so an MPC change does not rerun the others)."""
     if wc.controller.startswith("mpc_"):
-        return config["mpc"]
+        return canonical(config["mpc"])
     if wc.controller == "pi":
-        return {"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]}
+        return canonical({"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]})
     return {}
 
 
@@ -65,4 +82,4 @@ def tuning_params(family):
         tun["search"] = {k: v for k, v in tun["search"].items()
                          if k not in ("start_log10", "bounds_log10")}
         tun["pi"] = config["tuning"]["pi"]
-    return tun
+    return canonical(tun)

@@ -16,9 +16,9 @@ rule excitation:
     output:
         res("excitation/case_{case}.parquet"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        excitation=config["excitation"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        excitation=canonical(config["excitation"]),
         experiments=lambda wc: ["egr_vgt"] if wc.case == "I" else ["egr_vgt", "egr_vgt_fuel"],
     threads: 2
     resources:
@@ -39,7 +39,7 @@ rule identify:
     output:
         res("ident/model_{model}.parquet"),
     params:
-        ident=config["ident"],
+        ident=canonical(config["ident"]),
     resources:
         mem_mb=4000,
         runtime=20,
@@ -57,7 +57,7 @@ rule lpv:
     output:
         res("lpv/model_{model}.parquet"),
     params:
-        grid=config["grid"],
+        grid=canonical(config["grid"]),
     log:
         res("logs/lpv/model_{model}.log"),
     conda:
@@ -75,9 +75,9 @@ rule validate:
         series=res("validation/{cycle}.parquet"),
         table=res("tables/model_validation_{cycle}.csv"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        validation=config["validation"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        validation=canonical(config["validation"]),
     resources:
         mem_mb=2000,
         runtime=20,
@@ -98,7 +98,7 @@ rule figure_ident_point:
         png=res("figures/ident_validation_point.png"),
         pdf=res("figures/ident_validation_point.pdf"),
     params:
-        point=config["figures"]["ident_point"],
+        point=canonical(config["figures"]["ident_point"]),
     log:
         res("logs/figures/ident_validation_point.log"),
     conda:

@@ -7,9 +7,9 @@ rule steady_state:
     output:
         res("plant/steady_state.parquet"),
     params:
-        engine=config["engine"],
-        grid=config["grid"],
-        setpoints=config["setpoints"],
+        engine=canonical(config["engine"]),
+        grid=canonical(config["grid"]),
+        setpoints=canonical(config["setpoints"]),
     threads: 2
     resources:
         mem_mb=2000,
@@ -29,10 +29,10 @@ rule cycle:
     output:
         res("cycles/{cycle}.parquet"),
     params:
-        cycle=lambda wc: config["cycles"][wc.cycle],
-        options=config["cycle_options"],
-        engine=config["engine"],
-        numerics=config["numerics"],
+        cycle=lambda wc: canonical(config["cycles"][wc.cycle]),
+        options=canonical(config["cycle_options"]),
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
     resources:
         mem_mb=1000,
         runtime=10,
@@ -51,9 +51,9 @@ rule step_comparison:
     output:
         res("plant/step_thermal_comparison.parquet"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        step=config["step_comparison"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        step=canonical(config["step_comparison"]),
     resources:
         mem_mb=1000,
         runtime=10,
@@ -72,7 +72,7 @@ rule figure_step_comparison:
         png=res("figures/step_thermal_comparison.png"),
         pdf=res("figures/step_thermal_comparison.pdf"),
     params:
-        step=config["step_comparison"],
+        step=canonical(config["step_comparison"]),
     log:
         res("logs/figures/step_thermal_comparison.log"),
     conda:

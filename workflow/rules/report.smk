@@ -33,7 +33,7 @@ rule report:
     output:
         res("report.html"),
     params:
-        config=config,
+        config=canonical(config),
         results=lambda wc, output: os.path.dirname(output[0]),  # the results folder
     log:
         res("logs/report/report.log"),

@@ -16,12 +16,12 @@ rule robustness_sample:
     output:
         res("robustness/{cycle}/sample_{sample}.parquet"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        mpc=config["mpc"],
-        robustness=ROBUST,
-        controllers=CONTROLLERS,
-        window_s=lambda wc: ROBUST.get("window_s", config["closed_loop"]["window_s"]),
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical(config["mpc"]),
+        robustness=canonical(ROBUST),
+        controllers=canonical(CONTROLLERS),
+        window_s=lambda wc: canonical(ROBUST.get("window_s", config["closed_loop"]["window_s"])),
     resources:
         mem_mb=1500,
         runtime=30,
@@ -68,7 +68,7 @@ rule figure_solve_times:
         png=res("figures/solve_times_{cycle}.png"),
         pdf=res("figures/solve_times_{cycle}.pdf"),
     params:
-        dt_s=config["numerics"]["dt_control_s"],
+        dt_s=canonical(config["numerics"]["dt_control_s"]),
     log:
         res("logs/figures/solve_times_{cycle}.log"),
     conda:

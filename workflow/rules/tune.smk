@@ -13,7 +13,7 @@ rule regions:
     output:
         res("tuning/regions.parquet"),
     params:
-        regions=config["tuning"]["regions"],
+        regions=canonical(config["tuning"]["regions"]),
     log:
         res("logs/tuning/regions.log"),
     conda:
@@ -32,9 +32,9 @@ rule tune_pair:
         res("tuning/pairs/{model}_{region}.parquet"),
     params:
         family=lambda wc: f"mpc_{wc.model}",
-        engine=config["engine"],
-        numerics=config["numerics"],
-        mpc=config["mpc"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical(config["mpc"]),
         tuning=tuning_params("mpc"),
     resources:
         mem_mb=1500,
@@ -70,9 +70,9 @@ rule tune_pi:
         res("tuning/pi/{region}.parquet"),
     params:
         family="pi",
-        engine=config["engine"],
-        numerics=config["numerics"],
-        mpc={"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]},
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical({"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]}),
         tuning=tuning_params("pi"),
     resources:
         mem_mb=1000,
@@ -124,10 +124,10 @@ rule figure_tuning_example:
         png=res("figures/tuning_example.png"),
         pdf=res("figures/tuning_example.pdf"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        mpc=config["mpc"],
-        tuning=config["tuning"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical(config["mpc"]),
+        tuning=canonical(config["tuning"]),
     log:
         res("logs/figures/tuning_example.log"),
     conda:

@@ -3,7 +3,7 @@
 import numba
 import pandas as pd
 
-from airpath.calibration import empty_region_row, mpc_weights, result_row, tune_region
+from airpath.calibration import empty_region_row, mpc_weights, result_row, search_order, tune_region
 from airpath.control.factory import region_table
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.control.pi import GainScheduledPI, PIGains
@@ -44,7 +44,7 @@ def main(log, smk):
     model = family.removeprefix("mpc_")
     if not points:
         log.info("region %d has no grid point: nothing to tune, start values kept", region)
-        row = empty_region_row(model, region, {k: 10.0 ** v for k, v in start.items()})
+        row = empty_region_row(model, region, {k: 10.0 ** start[k] for k in search_order(start)})
         if family != "pi":
             row["q_x_egr"] = mpc_weights(row, tun["x_egr_scale"]).q_x_egr
         write_parquet(pd.DataFrame([row]), smk.output[0])
