@@ -7,6 +7,11 @@ min_version("9.0")
 configfile: "config/config.yaml"
 
 
+# No NaN or infinity anywhere (the schema's ranges let them through), then the schema; the
+# semantic checks follow in workflow/rules/common.smk.
+from airpath.config import check_finite
+
+check_finite(config, source=" + ".join(map(str, workflow.configfiles)) or "config")
 validate(config, "workflow/schemas/config.schema.yaml")
 
 

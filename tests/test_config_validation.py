@@ -16,7 +16,7 @@ import jsonschema
 import pytest
 import yaml
 
-from airpath.config import check_config
+from airpath.config import check_config, check_finite, non_finite_fields
 from airpath.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,7 +46,12 @@ def schema_errors(config: dict) -> list[str]:
 
 
 def validation_error(config: dict) -> str | None:
-    """The Snakefile's checks in order: schema, then check_config; the first message or None."""
+    """The Snakefile's checks in order: non-finite numbers, schema, then check_config; the first
+    message or None."""
+    try:
+        check_finite(config, source="test.yaml")
+    except InputError as exc:
+        return str(exc)
     errors = schema_errors(config)
     if errors:
         return "\n".join(errors)
@@ -143,6 +148,123 @@ def test_bad_value_in_small_config_is_caught_too():
     assert msg is not None and "grid.speed_rpm[2]" in msg, msg
 
 
+# --- non-finite numbers: every numeric field of the schema ----------------------------------
+
+
+def _resolve(node: dict) -> dict:
+    while "$ref" in node:
+        ref = node["$ref"]
+        assert ref.startswith("#/"), ref
+        target = SCHEMA
+        for part in ref[2:].split("/"):
+            target = target[part]
+        node = {**target, **{k: v for k, v in node.items() if k != "$ref"}}
+    return node
+
+
+def _is_numeric(node: dict) -> bool:
+    types = node.get("type")
+    types = types if isinstance(types, list) else [types]
+    return bool({"number", "integer"} & set(types))
+
+
+def numeric_fields(node: dict = SCHEMA, path: tuple = (), config=FULL) -> list[tuple]:
+    """Every place the schema takes a number, as a path of keys and list indices into a config
+    (arrays: their first item; free-form mappings: an existing key, else a new one). Walks the
+    schema generically, so fields added to it are covered without editing this test."""
+    node = _resolve(node)
+    out = [path] if _is_numeric(node) else []
+    sub = config if isinstance(config, dict) else {}
+    for key, child in (node.get("properties") or {}).items():
+        out += numeric_fields(child, (*path, key), sub.get(key))
+    extra = node.get("additionalProperties")
+    if isinstance(extra, dict):
+        named = set(node.get("properties") or {})
+        keys = [k for k in sub if k not in named][:1] or ["nonfinite_test_key"]
+        out += numeric_fields(extra, (*path, keys[0]), sub.get(keys[0]))
+    if isinstance(node.get("items"), dict):
+        first = config[0] if isinstance(config, list) and config else None
+        out += numeric_fields(node["items"], (*path, 0), first)
+    return out
+
+
+def dotted(path: tuple) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
+    return out
+
+
+def with_value(config: dict, path: tuple, value) -> dict:
+    """A copy of config with `value` at `path`, creating missing mappings and lists on the way
+    (a list that is missing or too short gets the value as its first item)."""
+    cfg = copy.deepcopy(config)
+    target = cfg
+    for key, nxt in zip(path[:-1], path[1:], strict=False):
+        empty = [] if isinstance(nxt, int) else {}
+        if isinstance(key, int):
+            if len(target) <= key:
+                target.append(empty)
+            target = target[key]
+        else:
+            if not isinstance(target.get(key), type(empty)):
+                target[key] = empty
+            target = target[key]
+    last = path[-1]
+    if isinstance(last, int):
+        if len(target) <= last:
+            target.append(value)
+        else:
+            target[last] = value
+    else:
+        target[last] = value
+    return cfg
+
+
+NUMERIC_FIELDS = numeric_fields()
+
+
+def test_numeric_field_walk_finds_the_schemas_numbers():
+    names = {dotted(p) for p in NUMERIC_FIELDS}
+    assert len(names) == len(NUMERIC_FIELDS) > 80, len(NUMERIC_FIELDS)
+    for needed in ("mpc.slack_weight", "mpc.horizon", "engine.thermal.C_e_J_per_K",
+                   "grid.speed_rpm[0]", "tuning.search.start_log10.q_p_im",
+                   "tuning.search.bounds_log10.r_vgt[0]", "step_comparison.schedule[0].t_s",
+                   "step_comparison.schedule[0].delta_fuel_mm3", "robustness.window_s[0]"):
+        assert needed in names, f"{needed} not among the schema's numeric fields"
+    assert any(n.startswith("engine.overrides.") for n in names)
+
+
+@pytest.mark.parametrize("value", [float("inf"), float("-inf"), float("nan")],
+                         ids=["inf", "-inf", "nan"])
+@pytest.mark.parametrize("path", NUMERIC_FIELDS, ids=[dotted(p) for p in NUMERIC_FIELDS])
+def test_non_finite_number_is_rejected_naming_the_field(path, value):
+    cfg = with_value(FULL, path, value)
+    assert [f for f, _ in non_finite_fields(cfg)] == [dotted(path)]
+    msg = validation_error(cfg)
+    assert msg is not None, f"accepted {value} at {dotted(path)}"
+    assert f"field '{dotted(path)}'" in msg and "a finite number" in msg, msg
+
+
+def test_non_finite_number_in_a_free_form_setting_is_rejected():
+    """mpc.osqp is a free mapping of solver settings: its numbers must be finite too."""
+    msg = validation_error(merged(FULL, {"mpc": {"osqp": {"eps_abs": float("nan")}}}))
+    assert msg is not None and "field 'mpc.osqp.eps_abs'" in msg, msg
+
+
+def test_yaml_spellings_of_non_finite_numbers_are_caught():
+    for text in (".inf", "-.inf", ".nan", ".NaN", ".Inf", "-.INF"):
+        cfg = merged(FULL, yaml.safe_load(f"mpc: {{slack_weight: {text}}}"))
+        with pytest.raises(InputError, match=r"field 'mpc\.slack_weight': expected a finite"):
+            check_config(cfg, source="over.yaml", base_dir=ROOT)
+
+
+def test_finite_numbers_and_non_numbers_pass_the_finite_check():
+    check_finite(FULL)
+    check_finite(merged(FULL, CI))
+    assert non_finite_fields({"a": [1, 2.5, True, "inf", None, {"b": 1e308}]}) == []
+
+
 # --- end to end: Snakemake stops before building the DAG -------------------------------------
 
 
@@ -158,6 +280,10 @@ def snakemake(*args: str) -> subprocess.CompletedProcess:
     pytest.param({"mpc": {"horizon": -5}}, "horizon", id="schema: negative horizon"),
     pytest.param({"tuning": {"search": {"start_log10": {"q_p_im": 9.0}}}},
                  "tuning.search.start_log10.q_p_im", id="check_config: start weight"),
+    pytest.param({"mpc": {"slack_weight": float("nan")}}, "field 'mpc.slack_weight'",
+                 id="check_finite: .nan"),
+    pytest.param({"engine": {"thermal": {"C_e_J_per_K": float("inf")}}},
+                 "field 'engine.thermal.C_e_J_per_K'", id="check_finite: .inf"),
 ])
 def test_snakemake_stops_on_a_bad_config_before_any_job(tmp_path, change, field):
     f = tmp_path / "bad.yaml"

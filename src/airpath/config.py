@@ -1,12 +1,16 @@
 """Semantic checks of a study configuration, beyond what the JSON schema can say.
 
-The workflow validates the config against ``workflow/schemas/config.schema.yaml`` (types,
-ranges, unknown keys) and then calls ``check_config``, so a bad value stops the run before any
-job starts, with a message naming the field.
+The workflow first calls ``check_finite`` (no NaN or infinity anywhere: YAML writes them
+``.nan`` / ``.inf`` and JSON Schema's numeric keywords let NaN through every range and infinity
+through every open-ended one), then validates the config against
+``workflow/schemas/config.schema.yaml`` (types, ranges, unknown keys) and then calls
+``check_config``, so a bad value stops the run before any job starts, with a message naming the
+field.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -23,8 +27,35 @@ def _increasing(values, source: str, field: str) -> None:
                          f"(after {a[i - 1]:g})", float(a[i]))
 
 
+def non_finite_fields(value, path: str = "") -> list[tuple[str, float]]:
+    """(field, value) of every NaN or infinite number in a config value, at any depth; fields as
+    dotted paths with list indices (``grid.speed_rpm[2]``, ``step_comparison.schedule[0].t_s``)."""
+    if isinstance(value, bool):
+        return []
+    if isinstance(value, float):
+        return [] if math.isfinite(value) else [(path or "<top>", value)]
+    if isinstance(value, dict):
+        return [f for k, v in value.items()
+                for f in non_finite_fields(v, f"{path}.{k}" if path else str(k))]
+    if isinstance(value, (list, tuple)):
+        return [f for i, v in enumerate(value) for f in non_finite_fields(v, f"{path}[{i}]")]
+    return []
+
+
+def check_finite(config: dict, source: str = "config") -> None:
+    """Raise InputError naming the first field (in file order) that holds NaN or +-infinity:
+    every number of the study's config must be finite, including those the schema leaves free
+    (weights in log10, deltas, solver settings)."""
+    bad = non_finite_fields(config)
+    if bad:
+        field, value = bad[0]
+        more = f" ({len(bad) - 1} more non-finite field(s) after it)" if len(bad) > 1 else ""
+        raise InputError(source, field, f"a finite number{more}", value)
+
+
 def check_config(config: dict, source: str = "config", base_dir: str | Path = ".") -> None:
     """Raise InputError on the first inconsistent value (field named as a dotted path)."""
+    check_finite(config, source)
     base = Path(base_dir)
     grid = config["grid"]
     _increasing(grid["speed_rpm"], source, "grid.speed_rpm")
