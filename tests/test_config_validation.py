@@ -268,11 +268,12 @@ def test_finite_numbers_and_non_numbers_pass_the_finite_check():
 # --- end to end: Snakemake stops before building the DAG -------------------------------------
 
 
-def snakemake(*args: str) -> subprocess.CompletedProcess:
+def snakemake(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).parent / "snakemake"
     cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "snakemake"]
-    env = {k: v for k, v in os.environ.items() if k != "SNAKEMAKE_PROFILE"}
-    return subprocess.run([*cmd, *args], cwd=ROOT, env=env, capture_output=True, text=True,
+    full = {k: v for k, v in os.environ.items() if k != "SNAKEMAKE_PROFILE"}
+    full.update(env or {})
+    return subprocess.run([*cmd, *args], cwd=ROOT, env=full, capture_output=True, text=True,
                           timeout=300)
 
 
@@ -365,8 +366,12 @@ def test_slurm_profile():
     cfg = profile("slurm")
     assert cfg["executor"] == "slurm"
     assert isinstance(cfg["jobs"], int) and cfg["jobs"] > 0
+    text = (PROFILES / "slurm" / "config.yaml").read_text()
+    # Works as shipped: no placeholder that fails at submission (partition and account default
+    # to the cluster's; a site sets them in a workflow profile of its own, as slurm/local/).
+    assert not re.search(r"^[^#]*<[a-z_]+>", text, re.MULTILINE), "placeholder in the profile"
     default = cfg["default-resources"]
-    for k in ("slurm_partition", "slurm_account", "mem_mb", "runtime"):
+    for k in ("mem_mb", "runtime"):
         assert k in default, f"default-resources lacks {k}"
     rules = rule_declarations()
     check_set_entries(cfg, rules)
@@ -374,23 +379,72 @@ def test_slurm_profile():
     per_job = {"excitation", "identify", "tune_pair", "closed_loop"} & set(rules)
     assert per_job <= set(cfg["set-resources"]), sorted(per_job - set(cfg["set-resources"]))
     assert {"excitation", "steady_state"} & set(rules) <= set(cfg["set-threads"])
+    # Grouping: existing rules only, every rule that computes something is in a group (one
+    # SLURM job per group job keeps the plugin's 40 s status polling off each rule), `all` stays
+    # local, group-components name existing groups.
+    groups = cfg["groups"]
+    assert set(groups) <= set(rules), sorted(set(groups) - set(rules))
+    assert "all" not in groups
+    assert set(rules) - {"all"} <= set(groups), sorted(set(rules) - {"all"} - set(groups))
+    for name, n in (cfg.get("group-components") or {}).items():
+        assert name in set(groups.values()) and isinstance(n, int) and n >= 1, (name, n)
 
 
-@pytest.mark.parametrize("name", ["default", "slurm"])
+def test_local_slurm_site_profile():
+    """workflow/profiles/slurm/local/: the site settings of the local test cluster, layered
+    over the shipped profile with --workflow-profile; it replaces default-resources as a whole,
+    so it repeats the shipped defaults."""
+    local, shipped = profile("slurm/local"), profile("slurm")
+    default = local["default-resources"]
+    assert default["slurm_partition"] and default["slurm_account"]
+    for k in ("mem_mb", "runtime"):
+        assert default[k] == shipped["default-resources"][k], k
+    for name in ("start.sh", "stop.sh", "run-small-study.sh", "compare_results.py",
+                 "results.yaml"):
+        assert (PROFILES / "slurm" / "local" / name).is_file(), name
+
+
+def test_threads_are_capped_at_the_slurm_node_size(tmp_path):
+    """On a cluster run (--jobs), no job asks for more threads than the smallest node has
+    (sinfo, here a stand-in printing 2 and 3 CPUs); without that cap excitation gets 8."""
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    (fake / "sinfo").write_text("#!/bin/sh\necho 2\necho 3\n")
+    (fake / "sinfo").chmod(0o755)
+    args = ("-n", "--cores", "8", "--jobs", "4", "--set-threads", "excitation=8",
+            "--workflow-profile", "none", "--configfile", "config/ci.yaml", "--forceall")
+    env = {"PATH": f"{fake}{os.pathsep}{os.environ.get('PATH', '')}"}
+    proc = snakemake(*args, env=env)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    assert "capped at 2" in out, out[-3000:]
+    m = re.search(r"rule excitation:\n(?:    .*\n)*?    threads: (\d+)", out)
+    assert m and m[1] == "2", out[-3000:]
+    proc = snakemake(*args, env={**env, "AIRPATH_NO_NODE_CAP": "1"})
+    out = proc.stdout + proc.stderr
+    m = re.search(r"rule excitation:\n(?:    .*\n)*?    threads: (\d+)", out)
+    assert proc.returncode == 0 and m and m[1] == "8", out[-3000:]
+
+
+@pytest.mark.parametrize("name", ["default", "slurm", "slurm/local"])
 def test_profile_keys_are_snakemake_options(name):
-    """Every key is a long option of this Snakemake (executor-plugin options, `slurm-*`, would
-    need the plugin; the profiles use none)."""
+    """Every key is a long option of this Snakemake, or (in the local site profile only) an
+    option of the SLURM executor plugin (`slurm-*`, needs the plugin installed)."""
     from snakemake.cli import get_argument_parser
 
     options = set(get_argument_parser()._option_string_actions)
-    unknown = [k for k in profile(name) if f"--{k}" not in options]
+    plugin_ok = name == "slurm/local"
+    unknown = [k for k in profile(name) if f"--{k}" not in options
+               and not (plugin_ok and k.startswith("slurm-"))]
     assert not unknown, f"workflow/profiles/{name}/config.yaml: unknown options {unknown}"
 
 
 def test_profiles_readme_names_both_and_the_plugin():
     text = (PROFILES / "README.md").read_text()
     for needed in ("--profile workflow/profiles/default", "--profile workflow/profiles/slurm",
-                   "snakemake-executor-plugin-slurm", "airpath[slurm]"):
+                   "snakemake-executor-plugin-slurm", "airpath[slurm]", "slurm_partition",
+                   "slurm_account", "groups", "workflow/profiles/slurm/local/start.sh",
+                   "--workflow-profile"):
         assert needed in text, f"workflow/profiles/README.md does not mention {needed}"
 
 

@@ -1,6 +1,9 @@
 # Shared definitions: config checks beyond the schema, the results folder, the canonical form of
-# config values for params:.
+# config values for params:, and the thread cap on a SLURM cluster.
 import os
+import shutil
+import subprocess
+import sys
 
 from airpath.config import check_config
 
@@ -12,6 +15,56 @@ for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
 check_config(config, source=" + ".join(map(str, workflow.configfiles)) or "config")
 
 
+
+def slurm_node_cpus(partition=None, timeout_s=10):
+    """The CPUs of the smallest node of a SLURM partition (all partitions when None), from
+    `sinfo`; None where no SLURM answers (no sinfo, no controller within timeout_s)."""
+    if not shutil.which("sinfo"):
+        return None
+    cmd = ["sinfo", "-h", "-N", "-o", "%c"] + (["-p", str(partition)] if partition else [])
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s,
+                             check=True).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    cpus = [int(v) for v in out.split() if v.isdigit()]
+    return min(cpus) if cpus else None
+
+
+def cap_threads_at_node_size():
+    """On a SLURM cluster, cap every job's threads, and a group job's width, at the CPUs of the
+    smallest node of the partition jobs go to (`slurm_partition` of default-resources, else
+    every partition; asked from sinfo): a job asking for more CPUs than any node has would stay
+    pending for ever. Inside a SLURM job (the job step that runs a job or a group job), the cap
+    is the job's own allocation. Snakemake's --cores is that cap on a cluster (it does not limit
+    how many jobs run at once there); a smaller --cores given by the user wins. Local runs
+    (no --jobs), and machines where no SLURM answers, are left alone."""
+    if os.environ.get("AIRPATH_NO_NODE_CAP"):
+        return
+    where = "this SLURM job's allocation"
+    if "SLURM_JOB_ID" in os.environ:
+        alloc = os.environ.get("SLURM_CPUS_PER_TASK") or os.environ.get("SLURM_CPUS_ON_NODE")
+        cpus = int(alloc) if alloc and alloc.isdigit() else None
+    elif getattr(workflow.global_resources.get("_nodes"), "value", None) is None:
+        return  # not a cluster run (Snakemake sets _nodes, i.e. --jobs, for those only)
+    else:
+        default = workflow.resource_settings.default_resources
+        part = default.get("slurm_partition") if default is not None else None
+        raw = getattr(part, "raw", None)
+        partition = str(raw).strip("'\"") if isinstance(raw, str) else ""
+        cpus = slurm_node_cpus(partition or None)
+        where = f"the SLURM nodes{' of partition ' + partition if partition else ''}"
+    if cpus is None:
+        return
+    cores = workflow.global_resources.get("_cores")
+    current = getattr(cores, "value", cores)
+    if current is None or current > cpus:
+        workflow.global_resources["_cores"] = cpus
+        print(f"airpath: threads per job (and a group job's CPUs) capped at {cpus}, the CPUs of "
+              f"{where}", file=sys.stderr)
+
+
+cap_threads_at_node_size()
 
 CYCLES = sorted(config["cycles"])
 RESULTS = config["results_dir"]
