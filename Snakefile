@@ -4,6 +4,11 @@ from snakemake.utils import min_version, validate
 min_version("9.0")
 
 
+# `snakemake --report FILE` (Snakemake's own report: the DAG, run times, and the figures and
+# tables the rules annotate with report:); results/report.html stays the study's report.
+report: "workflow/report/workflow.rst"
+
+
 configfile: "config/config.yaml"
 
 

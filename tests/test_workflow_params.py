@@ -63,3 +63,18 @@ def test_canonical_sorts_keys_at_every_depth():
     assert list(canonical(a)) == ["a", "b"] and list(canonical(a)["b"]["x"][0]) == ["p", "q"]
     assert canonical([3, 1, 2]) == [3, 1, 2]  # lists keep their order
     assert canonical(a) == a  # same values
+
+
+def test_figures_and_tables_are_annotated_for_snakemakes_report():
+    """`snakemake --report FILE` shows every figure (PNG) and table (CSV) of the study and the
+    study's own report: each such output is wrapped in report(...) with a caption that exists."""
+    text = "\n".join(p.read_text() for p in sorted(RULES.glob("*.smk")))
+    outputs = re.findall(r'res\("((?:figures/[^"]+\.png)|(?:tables/[^"]+\.csv)|report\.html)"\)',
+                         text)
+    assert len(outputs) >= 15, outputs
+    for path in outputs:
+        assert re.search(r'report\(res\("' + re.escape(path) + r'"\), caption="([^"]+)"', text), (
+            f"{path} is not annotated with report(...)")
+    for caption in re.findall(r'caption="\.\./report/([^"]+)"', text):
+        assert (ROOT / "workflow" / "report" / caption).is_file(), caption
+    assert 'report: "workflow/report/workflow.rst"' in (ROOT / "Snakefile").read_text()

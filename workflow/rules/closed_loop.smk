@@ -33,7 +33,8 @@ rule closed_loop_table:
     input:
         expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
     output:
-        res("tables/closed_loop_{cycle}.csv"),
+        report(res("tables/closed_loop_{cycle}.csv"), caption="../report/closed_loop.rst",
+               category="Closed loop", subcategory="{cycle}"),
     params:
         mpc=canonical(config["mpc"]),
     log:
@@ -53,7 +54,8 @@ rule tip_in_out:
         lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
     output:
         series=res("closed_loop/tip_in_out.parquet"),
-        table=res("tables/tip_in_out.csv"),
+        table=report(res("tables/tip_in_out.csv"), caption="../report/tip_in_out.rst",
+                     category="Closed loop", subcategory="tip-in/out"),
     params:
         engine=canonical(config["engine"]),
         numerics=canonical(config["numerics"]),
@@ -72,7 +74,8 @@ rule figure_closed_loop:
     input:
         expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
     output:
-        png=res("figures/closed_loop_{cycle}.png"),
+        png=report(res("figures/closed_loop_{cycle}.png"), caption="../report/closed_loop.rst",
+                   category="Closed loop", subcategory="{cycle}"),
         pdf=res("figures/closed_loop_{cycle}.pdf"),
     log:
         res("logs/figures/closed_loop_{cycle}.log"),
@@ -86,7 +89,8 @@ rule figure_tip_in_out:
     input:
         res("closed_loop/tip_in_out.parquet"),
     output:
-        png=res("figures/tip_in_out.png"),
+        png=report(res("figures/tip_in_out.png"), caption="../report/tip_in_out.rst",
+                   category="Closed loop", subcategory="tip-in/out"),
         pdf=res("figures/tip_in_out.pdf"),
     log:
         res("logs/figures/tip_in_out.log"),

@@ -73,7 +73,8 @@ rule validate:
         lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
     output:
         series=res("validation/{cycle}.parquet"),
-        table=res("tables/model_validation_{cycle}.csv"),
+        table=report(res("tables/model_validation_{cycle}.csv"), caption="../report/validation.rst",
+                     category="Identification", subcategory="{cycle}"),
     params:
         engine=canonical(config["engine"]),
         numerics=canonical(config["numerics"]),
@@ -95,7 +96,8 @@ rule figure_ident_point:
         case_II=res("excitation/case_II.parquet"),
         models=[res("ident/model_A.parquet"), res("ident/model_C.parquet")],
     output:
-        png=res("figures/ident_validation_point.png"),
+        png=report(res("figures/ident_validation_point.png"), caption="../report/ident_point.rst",
+                   category="Identification"),
         pdf=res("figures/ident_validation_point.pdf"),
     params:
         point=canonical(config["figures"]["ident_point"]),
@@ -111,7 +113,8 @@ rule figure_validation:
     input:
         res("validation/{cycle}.parquet"),
     output:
-        png=res("figures/model_validation_{cycle}.png"),
+        png=report(res("figures/model_validation_{cycle}.png"), caption="../report/validation.rst",
+                   category="Identification", subcategory="{cycle}"),
         pdf=res("figures/model_validation_{cycle}.pdf"),
     log:
         res("logs/figures/model_validation_{cycle}.log"),

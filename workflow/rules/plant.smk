@@ -69,7 +69,8 @@ rule figure_step_comparison:
     input:
         res("plant/step_thermal_comparison.parquet"),
     output:
-        png=res("figures/step_thermal_comparison.png"),
+        png=report(res("figures/step_thermal_comparison.png"), caption="../report/step_comparison.rst",
+                   category="Plant"),
         pdf=res("figures/step_thermal_comparison.pdf"),
     params:
         step=canonical(config["step_comparison"]),
@@ -85,7 +86,8 @@ rule figure_setpoint_maps:
     input:
         res("plant/steady_state.parquet"),
     output:
-        png=res("figures/setpoint_maps.png"),
+        png=report(res("figures/setpoint_maps.png"), caption="../report/setpoint_maps.rst",
+                   category="Plant"),
         pdf=res("figures/setpoint_maps.pdf"),
     log:
         res("logs/figures/setpoint_maps.log"),

@@ -31,7 +31,7 @@ rule report:
             if workflow.is_rule("robustness_table") and workflow.is_rule("figure_robustness")
             else []),
     output:
-        res("report.html"),
+        report(res("report.html"), caption="../report/study_report.rst", category="Study report"),
     params:
         config=canonical(config),
         results=lambda wc, output: os.path.dirname(output[0]),  # the results folder

@@ -37,7 +37,8 @@ rule robustness_table:
     input:
         expand(res("robustness/{{cycle}}/sample_{sample}.parquet"), sample=SAMPLES),
     output:
-        table=res("tables/robustness_{cycle}.csv"),
+        table=report(res("tables/robustness_{cycle}.csv"), caption="../report/robustness.rst",
+                     category="Robustness", subcategory="{cycle}"),
         samples=res("robustness/{cycle}/samples.parquet"),
     log:
         res("logs/tables/robustness_{cycle}.log"),
@@ -51,7 +52,8 @@ rule figure_robustness:
     input:
         res("robustness/{cycle}/samples.parquet"),
     output:
-        png=res("figures/robustness_{cycle}.png"),
+        png=report(res("figures/robustness_{cycle}.png"), caption="../report/robustness.rst",
+                   category="Robustness", subcategory="{cycle}"),
         pdf=res("figures/robustness_{cycle}.pdf"),
     log:
         res("logs/figures/robustness_{cycle}.log"),
@@ -65,7 +67,8 @@ rule figure_solve_times:
     input:
         expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
     output:
-        png=res("figures/solve_times_{cycle}.png"),
+        png=report(res("figures/solve_times_{cycle}.png"), caption="../report/closed_loop.rst",
+                   category="Closed loop", subcategory="{cycle}"),
         pdf=res("figures/solve_times_{cycle}.pdf"),
     params:
         dt_s=canonical(config["numerics"]["dt_control_s"]),

@@ -52,7 +52,8 @@ rule tuning_weights:
         expand(res("tuning/pairs/{model}_{region}.parquet"), model=MODELS, region=REGION_IDS),
     output:
         table=res("tuning/weights.parquet"),
-        csv=res("tables/tuning_weights.csv"),
+        csv=report(res("tables/tuning_weights.csv"), caption="../report/tuning.rst",
+                   category="Calibration"),
     log:
         res("logs/tuning/weights.log"),
     conda:
@@ -90,7 +91,8 @@ rule pi_gains:
         expand(res("tuning/pi/{region}.parquet"), region=REGION_IDS),
     output:
         table=res("tuning/pi_gains.parquet"),
-        csv=res("tables/tuning_pi_gains.csv"),
+        csv=report(res("tables/tuning_pi_gains.csv"), caption="../report/tuning.rst",
+                   category="Calibration"),
     log:
         res("logs/tuning/pi_gains.log"),
     conda:
@@ -103,7 +105,8 @@ rule figure_regions:
     input:
         res("tuning/regions.parquet"),
     output:
-        png=res("figures/tuning_regions.png"),
+        png=report(res("figures/tuning_regions.png"), caption="../report/regions.rst",
+                   category="Calibration"),
         pdf=res("figures/tuning_regions.pdf"),
     log:
         res("logs/figures/tuning_regions.log"),
@@ -121,7 +124,8 @@ rule figure_tuning_example:
         weights=res("tuning/weights.parquet"),
         lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
     output:
-        png=res("figures/tuning_example.png"),
+        png=report(res("figures/tuning_example.png"), caption="../report/tuning.rst",
+                   category="Calibration"),
         pdf=res("figures/tuning_example.pdf"),
     params:
         engine=canonical(config["engine"]),
