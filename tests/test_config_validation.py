@@ -385,7 +385,10 @@ def test_slurm_profile():
     groups = cfg["groups"]
     assert set(groups) <= set(rules), sorted(set(groups) - set(rules))
     assert "all" not in groups
-    assert set(rules) - {"all"} <= set(groups), sorted(set(rules) - {"all"} - set(groups))
+    ungrouped = sorted(set(rules) - {"all"} - set(groups))
+    assert not ungrouped, (f"rules in no group of workflow/profiles/slurm/config.yaml: "
+                           f"{ungrouped} (each of their jobs would be a SLURM job of its own, "
+                           "about a minute of polling each): add them to `groups:`")
     for name, n in (cfg.get("group-components") or {}).items():
         assert name in set(groups.values()) and isinstance(n, int) and n >= 1, (name, n)
 
