@@ -4,9 +4,19 @@ from snakemake.utils import min_version, validate
 min_version("9.0")
 
 
+# `snakemake --report FILE` (Snakemake's own report: the DAG, run times, and the figures and
+# tables the rules annotate with report:); results/report.html stays the study's report.
+report: "workflow/report/workflow.rst"
+
+
 configfile: "config/config.yaml"
 
 
+# No NaN or infinity anywhere (the schema's ranges let them through), then the schema; the
+# semantic checks follow in workflow/rules/common.smk.
+from airpath.config import check_finite
+
+check_finite(config, source=" + ".join(map(str, workflow.configfiles)) or "config")
 validate(config, "workflow/schemas/config.schema.yaml")
 
 

@@ -16,7 +16,7 @@ import jsonschema
 import pytest
 import yaml
 
-from airpath.config import check_config
+from airpath.config import check_config, check_finite, non_finite_fields
 from airpath.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,7 +46,12 @@ def schema_errors(config: dict) -> list[str]:
 
 
 def validation_error(config: dict) -> str | None:
-    """The Snakefile's checks in order: schema, then check_config; the first message or None."""
+    """The Snakefile's checks in order: non-finite numbers, schema, then check_config; the first
+    message or None."""
+    try:
+        check_finite(config, source="test.yaml")
+    except InputError as exc:
+        return str(exc)
     errors = schema_errors(config)
     if errors:
         return "\n".join(errors)
@@ -145,14 +150,132 @@ def test_bad_value_in_small_config_is_caught_too():
     assert msg is not None and "grid.speed_rpm[2]" in msg, msg
 
 
+# --- non-finite numbers: every numeric field of the schema ----------------------------------
+
+
+def _resolve(node: dict) -> dict:
+    while "$ref" in node:
+        ref = node["$ref"]
+        assert ref.startswith("#/"), ref
+        target = SCHEMA
+        for part in ref[2:].split("/"):
+            target = target[part]
+        node = {**target, **{k: v for k, v in node.items() if k != "$ref"}}
+    return node
+
+
+def _is_numeric(node: dict) -> bool:
+    types = node.get("type")
+    types = types if isinstance(types, list) else [types]
+    return bool({"number", "integer"} & set(types))
+
+
+def numeric_fields(node: dict = SCHEMA, path: tuple = (), config=FULL) -> list[tuple]:
+    """Every place the schema takes a number, as a path of keys and list indices into a config
+    (arrays: their first item; free-form mappings: an existing key, else a new one). Walks the
+    schema generically, so fields added to it are covered without editing this test."""
+    node = _resolve(node)
+    out = [path] if _is_numeric(node) else []
+    sub = config if isinstance(config, dict) else {}
+    for key, child in (node.get("properties") or {}).items():
+        out += numeric_fields(child, (*path, key), sub.get(key))
+    extra = node.get("additionalProperties")
+    if isinstance(extra, dict):
+        named = set(node.get("properties") or {})
+        keys = [k for k in sub if k not in named][:1] or ["nonfinite_test_key"]
+        out += numeric_fields(extra, (*path, keys[0]), sub.get(keys[0]))
+    if isinstance(node.get("items"), dict):
+        first = config[0] if isinstance(config, list) and config else None
+        out += numeric_fields(node["items"], (*path, 0), first)
+    return out
+
+
+def dotted(path: tuple) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
+    return out
+
+
+def with_value(config: dict, path: tuple, value) -> dict:
+    """A copy of config with `value` at `path`, creating missing mappings and lists on the way
+    (a list that is missing or too short gets the value as its first item)."""
+    cfg = copy.deepcopy(config)
+    target = cfg
+    for key, nxt in zip(path[:-1], path[1:], strict=False):
+        empty = [] if isinstance(nxt, int) else {}
+        if isinstance(key, int):
+            if len(target) <= key:
+                target.append(empty)
+            target = target[key]
+        else:
+            if not isinstance(target.get(key), type(empty)):
+                target[key] = empty
+            target = target[key]
+    last = path[-1]
+    if isinstance(last, int):
+        if len(target) <= last:
+            target.append(value)
+        else:
+            target[last] = value
+    else:
+        target[last] = value
+    return cfg
+
+
+NUMERIC_FIELDS = numeric_fields()
+
+
+def test_numeric_field_walk_finds_the_schemas_numbers():
+    names = {dotted(p) for p in NUMERIC_FIELDS}
+    assert len(names) == len(NUMERIC_FIELDS) > 80, len(NUMERIC_FIELDS)
+    for needed in ("mpc.slack_weight", "mpc.horizon", "engine.thermal.C_e_J_per_K",
+                   "grid.speed_rpm[0]", "tuning.search.start_log10.q_p_im",
+                   "tuning.search.bounds_log10.r_vgt[0]", "step_comparison.schedule[0].t_s",
+                   "step_comparison.schedule[0].delta_fuel_mm3", "robustness.window_s[0]"):
+        assert needed in names, f"{needed} not among the schema's numeric fields"
+    assert any(n.startswith("engine.overrides.") for n in names)
+
+
+@pytest.mark.parametrize("value", [float("inf"), float("-inf"), float("nan")],
+                         ids=["inf", "-inf", "nan"])
+@pytest.mark.parametrize("path", NUMERIC_FIELDS, ids=[dotted(p) for p in NUMERIC_FIELDS])
+def test_non_finite_number_is_rejected_naming_the_field(path, value):
+    cfg = with_value(FULL, path, value)
+    assert [f for f, _ in non_finite_fields(cfg)] == [dotted(path)]
+    msg = validation_error(cfg)
+    assert msg is not None, f"accepted {value} at {dotted(path)}"
+    assert f"field '{dotted(path)}'" in msg and "a finite number" in msg, msg
+
+
+def test_non_finite_number_in_a_free_form_setting_is_rejected():
+    """mpc.osqp is a free mapping of solver settings: its numbers must be finite too."""
+    msg = validation_error(merged(FULL, {"mpc": {"osqp": {"eps_abs": float("nan")}}}))
+    assert msg is not None and "field 'mpc.osqp.eps_abs'" in msg, msg
+
+
+def test_yaml_spellings_of_non_finite_numbers_are_caught():
+    for text in (".inf", "-.inf", ".nan", ".NaN", ".Inf", "-.INF"):
+        cfg = merged(FULL, yaml.safe_load(f"mpc: {{slack_weight: {text}}}"))
+        with pytest.raises(InputError, match=r"field 'mpc\.slack_weight': expected a finite"):
+            check_config(cfg, source="over.yaml", base_dir=ROOT)
+
+
+def test_finite_numbers_and_non_numbers_pass_the_finite_check():
+    check_finite(FULL)
+    check_finite(merged(FULL, CI))
+    assert non_finite_fields({"a": [1, 2.5, True, "inf", None, {"b": 1e308}]}) == []
+
+
 # --- end to end: Snakemake stops before building the DAG -------------------------------------
 
 
-def snakemake(*args: str) -> subprocess.CompletedProcess:
+def snakemake(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).parent / "snakemake"
     cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "snakemake"]
-    env = {k: v for k, v in os.environ.items() if k != "SNAKEMAKE_PROFILE"}
-    return subprocess.run([*cmd, *args], cwd=ROOT, env=env, capture_output=True, text=True,
+    full = {k: v for k, v in os.environ.items() if k != "SNAKEMAKE_PROFILE"}
+    full.update(env or {})
+    return subprocess.run([*cmd, *args], cwd=ROOT, env=full, capture_output=True, text=True,
                           timeout=300)
 
 
@@ -160,6 +283,10 @@ def snakemake(*args: str) -> subprocess.CompletedProcess:
     pytest.param({"mpc": {"horizon": -5}}, "horizon", id="schema: negative horizon"),
     pytest.param({"tuning": {"search": {"start_log10": {"q_p_im": 9.0}}}},
                  "tuning.search.start_log10.q_p_im", id="check_config: start weight"),
+    pytest.param({"mpc": {"slack_weight": float("nan")}}, "field 'mpc.slack_weight'",
+                 id="check_finite: .nan"),
+    pytest.param({"engine": {"thermal": {"C_e_J_per_K": float("inf")}}},
+                 "field 'engine.thermal.C_e_J_per_K'", id="check_finite: .inf"),
 ])
 def test_snakemake_stops_on_a_bad_config_before_any_job(tmp_path, change, field):
     f = tmp_path / "bad.yaml"
@@ -241,8 +368,12 @@ def test_slurm_profile():
     cfg = profile("slurm")
     assert cfg["executor"] == "slurm"
     assert isinstance(cfg["jobs"], int) and cfg["jobs"] > 0
+    text = (PROFILES / "slurm" / "config.yaml").read_text()
+    # Works as shipped: no placeholder that fails at submission (partition and account default
+    # to the cluster's; a site sets them in a workflow profile of its own, as slurm/local/).
+    assert not re.search(r"^[^#]*<[a-z_]+>", text, re.MULTILINE), "placeholder in the profile"
     default = cfg["default-resources"]
-    for k in ("slurm_partition", "slurm_account", "mem_mb", "runtime"):
+    for k in ("mem_mb", "runtime"):
         assert k in default, f"default-resources lacks {k}"
     rules = rule_declarations()
     check_set_entries(cfg, rules)
@@ -250,23 +381,75 @@ def test_slurm_profile():
     per_job = {"excitation", "identify", "tune_pair", "closed_loop"} & set(rules)
     assert per_job <= set(cfg["set-resources"]), sorted(per_job - set(cfg["set-resources"]))
     assert {"excitation", "steady_state"} & set(rules) <= set(cfg["set-threads"])
+    # Grouping: existing rules only, every rule that computes something is in a group (one
+    # SLURM job per group job keeps the plugin's 40 s status polling off each rule), `all` stays
+    # local, group-components name existing groups.
+    groups = cfg["groups"]
+    assert set(groups) <= set(rules), sorted(set(groups) - set(rules))
+    assert "all" not in groups
+    ungrouped = sorted(set(rules) - {"all"} - set(groups))
+    assert not ungrouped, (f"rules in no group of workflow/profiles/slurm/config.yaml: "
+                           f"{ungrouped} (each of their jobs would be a SLURM job of its own, "
+                           "about a minute of polling each): add them to `groups:`")
+    for name, n in (cfg.get("group-components") or {}).items():
+        assert name in set(groups.values()) and isinstance(n, int) and n >= 1, (name, n)
 
 
-@pytest.mark.parametrize("name", ["default", "slurm"])
+def test_local_slurm_site_profile():
+    """workflow/profiles/slurm/local/: the site settings of the local test cluster, layered
+    over the shipped profile with --workflow-profile; it replaces default-resources as a whole,
+    so it repeats the shipped defaults."""
+    local, shipped = profile("slurm/local"), profile("slurm")
+    default = local["default-resources"]
+    assert default["slurm_partition"] and default["slurm_account"]
+    for k in ("mem_mb", "runtime"):
+        assert default[k] == shipped["default-resources"][k], k
+    for name in ("start.sh", "stop.sh", "run-small-study.sh", "compare_results.py",
+                 "results.yaml"):
+        assert (PROFILES / "slurm" / "local" / name).is_file(), name
+
+
+def test_threads_are_capped_at_the_slurm_node_size(tmp_path):
+    """On a cluster run (--jobs), no job asks for more threads than the smallest node has
+    (sinfo, here a stand-in printing 2 and 3 CPUs); without that cap excitation gets 8."""
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    (fake / "sinfo").write_text("#!/bin/sh\necho 2\necho 3\n")
+    (fake / "sinfo").chmod(0o755)
+    args = ("-n", "--cores", "8", "--jobs", "4", "--set-threads", "excitation=8",
+            "--workflow-profile", "none", "--configfile", "config/ci.yaml", "--forceall")
+    env = {"PATH": f"{fake}{os.pathsep}{os.environ.get('PATH', '')}"}
+    proc = snakemake(*args, env=env)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    assert "capped at 2" in out, out[-3000:]
+    m = re.search(r"rule excitation:\n(?:    .*\n)*?    threads: (\d+)", out)
+    assert m and m[1] == "2", out[-3000:]
+    proc = snakemake(*args, env={**env, "AIRPATH_NO_NODE_CAP": "1"})
+    out = proc.stdout + proc.stderr
+    m = re.search(r"rule excitation:\n(?:    .*\n)*?    threads: (\d+)", out)
+    assert proc.returncode == 0 and m and m[1] == "8", out[-3000:]
+
+
+@pytest.mark.parametrize("name", ["default", "slurm", "slurm/local"])
 def test_profile_keys_are_snakemake_options(name):
-    """Every key is a long option of this Snakemake (executor-plugin options, `slurm-*`, would
-    need the plugin; the profiles use none)."""
+    """Every key is a long option of this Snakemake, or (in the local site profile only) an
+    option of the SLURM executor plugin (`slurm-*`, needs the plugin installed)."""
     from snakemake.cli import get_argument_parser
 
     options = set(get_argument_parser()._option_string_actions)
-    unknown = [k for k in profile(name) if f"--{k}" not in options]
+    plugin_ok = name == "slurm/local"
+    unknown = [k for k in profile(name) if f"--{k}" not in options
+               and not (plugin_ok and k.startswith("slurm-"))]
     assert not unknown, f"workflow/profiles/{name}/config.yaml: unknown options {unknown}"
 
 
 def test_profiles_readme_names_both_and_the_plugin():
     text = (PROFILES / "README.md").read_text()
     for needed in ("--profile workflow/profiles/default", "--profile workflow/profiles/slurm",
-                   "snakemake-executor-plugin-slurm", "airpath[slurm]"):
+                   "snakemake-executor-plugin-slurm", "airpath[slurm]", "slurm_partition",
+                   "slurm_account", "groups", "workflow/profiles/slurm/local/start.sh",
+                   "--workflow-profile"):
         assert needed in text, f"workflow/profiles/README.md does not mention {needed}"
 
 

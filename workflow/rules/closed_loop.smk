@@ -14,10 +14,10 @@ rule closed_loop:
     output:
         res("closed_loop/{cycle}/{controller}.parquet"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
         mpc=controller_params,
-        window_s=config["closed_loop"]["window_s"],
+        window_s=canonical(config["closed_loop"]["window_s"]),
     resources:
         mem_mb=1500,
         runtime=30,
@@ -33,9 +33,10 @@ rule closed_loop_table:
     input:
         expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
     output:
-        res("tables/closed_loop_{cycle}.csv"),
+        report(res("tables/closed_loop_{cycle}.csv"), caption="../report/closed_loop.rst",
+               category="Closed loop", subcategory="{cycle}"),
     params:
-        mpc=config["mpc"],
+        mpc=canonical(config["mpc"]),
     log:
         res("logs/tables/closed_loop_{cycle}.log"),
     conda:
@@ -53,13 +54,14 @@ rule tip_in_out:
         lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
     output:
         series=res("closed_loop/tip_in_out.parquet"),
-        table=res("tables/tip_in_out.csv"),
+        table=report(res("tables/tip_in_out.csv"), caption="../report/tip_in_out.rst",
+                     category="Closed loop", subcategory="tip-in/out"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        mpc=config["mpc"],
-        tip=config["closed_loop"]["tip_in_out"],
-        desired=config["tuning"]["desired"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical(config["mpc"]),
+        tip=canonical(config["closed_loop"]["tip_in_out"]),
+        desired=canonical(config["tuning"]["desired"]),
     log:
         res("logs/closed_loop/tip_in_out.log"),
     conda:
@@ -72,7 +74,8 @@ rule figure_closed_loop:
     input:
         expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
     output:
-        png=res("figures/closed_loop_{cycle}.png"),
+        png=report(res("figures/closed_loop_{cycle}.png"), caption="../report/closed_loop.rst",
+                   category="Closed loop", subcategory="{cycle}"),
         pdf=res("figures/closed_loop_{cycle}.pdf"),
     log:
         res("logs/figures/closed_loop_{cycle}.log"),
@@ -86,7 +89,8 @@ rule figure_tip_in_out:
     input:
         res("closed_loop/tip_in_out.parquet"),
     output:
-        png=res("figures/tip_in_out.png"),
+        png=report(res("figures/tip_in_out.png"), caption="../report/tip_in_out.rst",
+                   category="Closed loop", subcategory="tip-in/out"),
         pdf=res("figures/tip_in_out.pdf"),
     log:
         res("logs/figures/tip_in_out.log"),

@@ -16,9 +16,9 @@ rule excitation:
     output:
         res("excitation/case_{case}.parquet"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        excitation=config["excitation"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        excitation=canonical(config["excitation"]),
         experiments=lambda wc: ["egr_vgt"] if wc.case == "I" else ["egr_vgt", "egr_vgt_fuel"],
     threads: 2
     resources:
@@ -39,7 +39,7 @@ rule identify:
     output:
         res("ident/model_{model}.parquet"),
     params:
-        ident=config["ident"],
+        ident=canonical(config["ident"]),
     resources:
         mem_mb=4000,
         runtime=20,
@@ -57,7 +57,7 @@ rule lpv:
     output:
         res("lpv/model_{model}.parquet"),
     params:
-        grid=config["grid"],
+        grid=canonical(config["grid"]),
     log:
         res("logs/lpv/model_{model}.log"),
     conda:
@@ -73,13 +73,14 @@ rule validate:
         lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
     output:
         series=res("validation/{cycle}.parquet"),
-        table=res("tables/model_validation_{cycle}.csv"),
+        table=report(res("tables/model_validation_{cycle}.csv"), caption="../report/validation.rst",
+                     category="Identification", subcategory="{cycle}"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        validation=config["validation"],
-        structure=config["ident"]["structure"],
-        models=MODELS,
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        validation=canonical(config["validation"]),
+        structure=canonical(config["ident"]["structure"]),
+        models=canonical(MODELS),
     resources:
         mem_mb=2000,
         runtime=20,
@@ -97,11 +98,12 @@ rule figure_ident_point:
         case_II=res("excitation/case_II.parquet"),
         models=[res("ident/model_A.parquet"), res("ident/model_C.parquet")],
     output:
-        png=res("figures/ident_validation_point.png"),
+        png=report(res("figures/ident_validation_point.png"), caption="../report/ident_point.rst",
+                   category="Identification"),
         pdf=res("figures/ident_validation_point.pdf"),
     params:
-        point=config["figures"]["ident_point"],
-        structure=config["ident"]["structure"],
+        point=canonical(config["figures"]["ident_point"]),
+        structure=canonical(config["ident"]["structure"]),
     log:
         res("logs/figures/ident_validation_point.log"),
     conda:
@@ -116,11 +118,12 @@ rule figure_ahead_prediction:
             f"excitation/case_{MODEL_CASE[config['figures']['ahead_model']]}.parquet"),
         model=res(f"ident/model_{config['figures']['ahead_model']}.parquet"),
     output:
-        png=res("figures/ident_ahead_prediction.png"),
+        png=report(res("figures/ident_ahead_prediction.png"), caption="../report/ahead.rst",
+                   category="Identification"),
         pdf=res("figures/ident_ahead_prediction.pdf"),
     params:
-        model=config["figures"]["ahead_model"],
-        points=config["figures"]["ahead_points"],
+        model=canonical(config["figures"]["ahead_model"]),
+        points=canonical(config["figures"]["ahead_points"]),
     log:
         res("logs/figures/ident_ahead_prediction.log"),
     conda:
@@ -133,10 +136,11 @@ rule figure_validation:
     input:
         res("validation/{cycle}.parquet"),
     output:
-        png=res("figures/model_validation_{cycle}.png"),
+        png=report(res("figures/model_validation_{cycle}.png"), caption="../report/validation.rst",
+                   category="Identification", subcategory="{cycle}"),
         pdf=res("figures/model_validation_{cycle}.pdf"),
     params:
-        structure=config["ident"]["structure"],
+        structure=canonical(config["ident"]["structure"]),
     log:
         res("logs/figures/model_validation_{cycle}.log"),
     conda:

@@ -7,9 +7,9 @@ rule steady_state:
     output:
         res("plant/steady_state.parquet"),
     params:
-        engine=config["engine"],
-        grid=config["grid"],
-        setpoints=config["setpoints"],
+        engine=canonical(config["engine"]),
+        grid=canonical(config["grid"]),
+        setpoints=canonical(config["setpoints"]),
     threads: 2
     resources:
         mem_mb=2000,
@@ -28,9 +28,9 @@ rule turbine_efficiency_comparison:
     output:
         res("plant/turbine_efficiency_comparison.parquet"),
     params:
-        engine=config["engine"],
-        grid=config["grid"],
-        setpoints=config["setpoints"],
+        engine=canonical(config["engine"]),
+        grid=canonical(config["grid"]),
+        setpoints=canonical(config["setpoints"]),
     threads: 2
     resources:
         mem_mb=2000,
@@ -50,10 +50,10 @@ rule cycle:
     output:
         res("cycles/{cycle}.parquet"),
     params:
-        cycle=lambda wc: config["cycles"][wc.cycle],
-        options=config["cycle_options"],
-        engine=config["engine"],
-        numerics=config["numerics"],
+        cycle=lambda wc: canonical(config["cycles"][wc.cycle]),
+        options=canonical(config["cycle_options"]),
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
     resources:
         mem_mb=1000,
         runtime=10,
@@ -72,9 +72,9 @@ rule step_comparison:
     output:
         res("plant/step_thermal_comparison.parquet"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        step=config["step_comparison"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        step=canonical(config["step_comparison"]),
     resources:
         mem_mb=1000,
         runtime=10,
@@ -90,10 +90,11 @@ rule figure_step_comparison:
     input:
         res("plant/step_thermal_comparison.parquet"),
     output:
-        png=res("figures/step_thermal_comparison.png"),
+        png=report(res("figures/step_thermal_comparison.png"), caption="../report/step_comparison.rst",
+                   category="Plant"),
         pdf=res("figures/step_thermal_comparison.pdf"),
     params:
-        step=config["step_comparison"],
+        step=canonical(config["step_comparison"]),
     log:
         res("logs/figures/step_thermal_comparison.log"),
     conda:
@@ -106,7 +107,8 @@ rule figure_setpoint_maps:
     input:
         res("plant/steady_state.parquet"),
     output:
-        png=res("figures/setpoint_maps.png"),
+        png=report(res("figures/setpoint_maps.png"), caption="../report/setpoint_maps.rst",
+                   category="Plant"),
         pdf=res("figures/setpoint_maps.pdf"),
     log:
         res("logs/figures/setpoint_maps.log"),
@@ -120,10 +122,11 @@ rule figure_plant_smoothing:
     input:
         res("plant/turbine_efficiency_comparison.parquet"),
     output:
-        png=res("figures/plant_smoothing.png"),
+        png=report(res("figures/plant_smoothing.png"), caption="../report/plant_smoothing.rst",
+                   category="Plant"),
         pdf=res("figures/plant_smoothing.pdf"),
     params:
-        engine=config["engine"],
+        engine=canonical(config["engine"]),
     log:
         res("logs/figures/plant_smoothing.log"),
     conda:

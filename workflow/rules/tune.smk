@@ -13,7 +13,7 @@ rule regions:
     output:
         res("tuning/regions.parquet"),
     params:
-        regions=config["tuning"]["regions"],
+        regions=canonical(config["tuning"]["regions"]),
     log:
         res("logs/tuning/regions.log"),
     conda:
@@ -32,9 +32,9 @@ rule tune_pair:
         res("tuning/pairs/{model}_{region}.parquet"),
     params:
         family=lambda wc: f"mpc_{wc.model}",
-        engine=config["engine"],
-        numerics=config["numerics"],
-        mpc=config["mpc"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical(config["mpc"]),
         tuning=tuning_params("mpc"),
     resources:
         mem_mb=1500,
@@ -52,7 +52,8 @@ rule tuning_weights:
         expand(res("tuning/pairs/{model}_{region}.parquet"), model=MODELS, region=REGION_IDS),
     output:
         table=res("tuning/weights.parquet"),
-        csv=res("tables/tuning_weights.csv"),
+        csv=report(res("tables/tuning_weights.csv"), caption="../report/tuning.rst",
+                   category="Calibration"),
     log:
         res("logs/tuning/weights.log"),
     conda:
@@ -70,9 +71,9 @@ rule tune_pi:
         res("tuning/pi/{region}.parquet"),
     params:
         family="pi",
-        engine=config["engine"],
-        numerics=config["numerics"],
-        mpc={"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]},
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical({"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]}),
         tuning=tuning_params("pi"),
     resources:
         mem_mb=1000,
@@ -90,7 +91,8 @@ rule pi_gains:
         expand(res("tuning/pi/{region}.parquet"), region=REGION_IDS),
     output:
         table=res("tuning/pi_gains.parquet"),
-        csv=res("tables/tuning_pi_gains.csv"),
+        csv=report(res("tables/tuning_pi_gains.csv"), caption="../report/tuning.rst",
+                   category="Calibration"),
     log:
         res("logs/tuning/pi_gains.log"),
     conda:
@@ -103,7 +105,8 @@ rule figure_regions:
     input:
         res("tuning/regions.parquet"),
     output:
-        png=res("figures/tuning_regions.png"),
+        png=report(res("figures/tuning_regions.png"), caption="../report/regions.rst",
+                   category="Calibration"),
         pdf=res("figures/tuning_regions.pdf"),
     log:
         res("logs/figures/tuning_regions.log"),
@@ -121,13 +124,14 @@ rule figure_tuning_example:
         weights=res("tuning/weights.parquet"),
         lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
     output:
-        png=res("figures/tuning_example.png"),
+        png=report(res("figures/tuning_example.png"), caption="../report/tuning.rst",
+                   category="Calibration"),
         pdf=res("figures/tuning_example.pdf"),
     params:
-        engine=config["engine"],
-        numerics=config["numerics"],
-        mpc=config["mpc"],
-        tuning=config["tuning"],
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical(config["mpc"]),
+        tuning=canonical(config["tuning"]),
     log:
         res("logs/figures/tuning_example.log"),
     conda:

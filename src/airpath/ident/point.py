@@ -34,7 +34,8 @@ from airpath.lpv import STATE_NAMES, LocalModel, coefficient_columns, steady_sta
 from airpath.structure import STRUCTURE_NAMES, ModelStructure, spectral_radius_lags
 
 REFINE_MODES = ("off", "on", "auto")
-SCORES = {"freerun": ("freerun",), "freerun_h50": ("freerun", f"h{H_STEPS}"), "h50": (f"h{H_STEPS}",)}
+SCORES = {"h50": (f"h{H_STEPS}",), "freerun": ("freerun",),
+          "freerun_h50": ("freerun", f"h{H_STEPS}")}
 ARX_BACKENDS = ("sysidentpy", "lstsq")
 
 
