@@ -67,12 +67,18 @@ def model_key(model: str, structure: str) -> str:
 
 
 def median_time_constants_s(lpv: LPVModel, dt_s: float) -> np.ndarray:
-    """Median over the nodes of each state's own time constant -dt / ln(A_ii) [s] (2,), from
-    the lag-one diagonal (NaN where A_ii is not in (0, 1))."""
-    diag = np.diagonal(lpv.A, axis1=-2, axis2=-1).reshape(-1, 2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tau = np.where((diag > 0) & (diag < 1), -dt_s / np.log(diag), np.nan)
-    return np.nanmedian(tau, axis=0)
+    """Median over the nodes of each state's own time constant -dt / ln(r) [s] (2,), r the
+    largest root modulus of the state's own autoregression z^na - sum_a A_a[i, i] z^(na-a)
+    (A_ii itself for one state lag); nodes where r is not in (0, 1) are left out."""
+    A = lpv.A_lags.reshape(-1, lpv.structure.na, 2, 2)
+    tau = np.full((A.shape[0], 2), np.nan)
+    for n in range(A.shape[0]):
+        for i in range(2):
+            r = np.max(np.abs(np.roots(np.concatenate([[1.0], -A[n, :, i, i]]))))
+            if 0.0 < r < 1.0:
+                tau[n, i] = -dt_s / np.log(r)
+    return np.array([np.median(t[np.isfinite(t)]) if np.isfinite(t).any() else np.inf
+                     for t in tau.T])
 
 
 def validation_table(cycle: str, res: pd.DataFrame, models: dict[tuple[str, str], LPVModel],

@@ -108,8 +108,8 @@ def ahead_prediction_figure(data: pd.DataFrame, rows: pd.DataFrame, model: str,
         ax[1, j].set_xlabel("time [s]")
     ax[0, 0].set_ylabel("$p_{im}$ [bar]")
     ax[1, 0].set_ylabel("$x_{egr}$ [%]")
-    fig.suptitle(f"Validation split: measured response and the {horizon}-step-ahead (1 s) "
-                 "predictions of the rate-based model, as the MPC predicts")
+    fig.suptitle(f"Validation split: {horizon}-step-ahead (1 s) predictions, rate form as in "
+                 "the MPC")
     save(fig, png_path)
 
 
