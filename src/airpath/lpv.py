@@ -185,11 +185,9 @@ class LPVModel:
         n = u.shape[0]
         st = self.structure
         A_lags, B, x_ss, u_ss = self._unflat(self.interpolate_along(speed_rpm, fuel_mm3))
-        cols = [(q, lag) for q, lag in st.input_lags]
-        idx = np.arange(n)
         # u_{q, k-l} for every regressor column, held at u[0] before the start: (n, p)
-        U = np.stack([u[np.maximum(idx - lag, 0), q] for q, lag in cols], axis=1)
-        q_of = np.array([q for q, _ in cols])
+        U = st.lagged_inputs(u)
+        q_of = np.array([q for q, _ in st.input_lags])
         x = np.empty((n, 2))
         x[0] = x0
         for k in range(n - 1):

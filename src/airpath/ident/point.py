@@ -399,11 +399,9 @@ def identify_point(
             sc = regressor_scales(st, sy, su)
             n_rows = dx.shape[0] - st.history
             w_rows = np.sqrt(lam_kept * n_rows) * sc[None, :] / scale[:, None]
-            w = np.concatenate([
-                np.stack([w_rows[:, a * 2:(a + 1) * 2] for a in range(st.na)]).ravel(),
-                w_rows[:, 2 * st.na:].ravel()])
-            p0 = st.split_theta(prior)
-            pen = (np.concatenate([p0[0].ravel(), p0[1].ravel()]), w)
+            # rows per state -> the refinement's parameter order [A_lags, B]
+            pen = tuple(np.concatenate([a.ravel() for a in st.split_theta(rows)])
+                        for rows in (prior, w_rows))
         res = refine_free_run(A_arx, B_arx, dx, U, scale=scale, max_nfev=cfg.max_nfev,
                               n_init=st.history, prior=pen)
         nfev = res.nfev
