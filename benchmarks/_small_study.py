@@ -28,19 +28,19 @@ def maps_and_lpv(results: str | None, model: str = "B"):
     from airpath.ident.experiments import ExcitationSpec, identify_grid, run_excitation
     from airpath.ident.point import IdentConfig
     from airpath.lpv import LPVModel
-    from airpath.mpc import MODEL_STRUCTURE
+    from airpath.mpc import MPCConfig
 
     params, cfg = engine()
     if results:
         r = ROOT / results
         steady = pd.read_parquet(r / "plant" / "steady_state.parquet")
         lpv = LPVModel.from_table(pd.read_parquet(r / "lpv" / f"model_{model}.parquet"),
-                                  structure=MODEL_STRUCTURE)
+                                  structure=MPCConfig().structure)
         return params, OperatingMaps(steady), lpv, steady
     steady = build_setpoint_maps(params, np.array([800.0, 1600.0, 2400.0]),
                                  np.array([10.0, 50.0, 90.0]), SetpointSpec(**cfg["setpoints"]))
     data = run_excitation(params, steady, ExcitationSpec(duration_s=20.0), transient=True,
                           experiments=("egr_vgt",), dt_s=0.02, substeps=4)
     rows = identify_grid(data, steady, "B", IdentConfig())
-    lpv = LPVModel.from_table(rows, name="B", structure=MODEL_STRUCTURE)
+    lpv = LPVModel.from_table(rows, name="B", structure=MPCConfig().structure)
     return params, OperatingMaps(steady), lpv, steady

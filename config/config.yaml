@@ -120,6 +120,14 @@ mpc:                           # the study's rate-based MPC (Section III)
   slack_weight: 1.0e+4         # mu on eps' eps
   model_refresh_tol: 0.0       # refresh A, B, P only when rho moved this fraction of a cell
   osqp: {}                     # overrides of the real-time OSQP defaults (airpath.mpc.config)
+  structure: delayed           # prediction model: delayed (transport delays and lags of the
+                               # identified models) | first_order (the study's)
+  fuel_disturbance: true       # Model C: the measured fuel change enters the prediction
+                               # (the study's form leaves the fuel column inert)
+  estimator:                   # state estimate fed to the QP (docs/mpc-state-estimate.md)
+    kind: kalman               # kalman (on the rate-based model) | difference (the study's)
+    measurement_std: [0.005, 0.005]   # p_im [bar], x_egr [-]
+    process_std: [0.002, 0.002]       # per sample, on the rate dx
 
 tuning:                        # the study's Section IV, automated
   desired:                     # G(z): time constant and overshoot of the desired response,

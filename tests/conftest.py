@@ -46,7 +46,7 @@ def small_study(params):
     from airpath.ident.experiments import ExcitationSpec, identify_grid, run_excitation
     from airpath.ident.point import IdentConfig
     from airpath.lpv import LPVModel
-    from airpath.mpc import MODEL_STRUCTURE
+    from airpath.mpc import MPCConfig
 
     steady = build_setpoint_maps(params, np.array([800.0, 1600.0, 2400.0]),
                                  np.array([10.0, 50.0, 90.0]), SetpointSpec())
@@ -54,4 +54,4 @@ def small_study(params):
                           experiments=("egr_vgt",), dt_s=0.02, substeps=4)
     rows = identify_grid(data, steady, "B", IdentConfig())
     return {"maps": OperatingMaps(steady), "steady": steady,
-            "lpv": LPVModel.from_table(rows, name="B", structure=MODEL_STRUCTURE)}
+            "lpv": LPVModel.from_table(rows, name="B", structure=MPCConfig().structure)}

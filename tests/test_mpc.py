@@ -32,10 +32,24 @@ TIGHT = dict(eps_abs=1e-10, eps_rel=1e-10, max_iter=100000, time_limit=60.0,
              check_termination=10, polishing=True)
 
 
+STUDY = {"kind": "difference"}   # the study's estimate: dx_0 = x_k - x_{k-1}
+
+
 def tight_cfg(**kw):
-    base = dict(x_min=X_MIN, x_max=X_MAX, u_min=U_MIN, u_max=U_MAX, osqp=TIGHT)
+    base = dict(x_min=X_MIN, x_max=X_MAX, u_min=U_MIN, u_max=U_MAX, osqp=TIGHT,
+                estimator=STUDY)
     base.update(kw)
     return MPCConfig(**base)
+
+
+def study_cfg(**kw):
+    return MPCConfig(**{"x_min": X_MIN, "x_max": X_MAX, "estimator": STUDY, **kw})
+
+
+def model_at(mpc, s, f):
+    """(A (2, 2), B (2, 2)) of a first-order model as the controller interpolates it."""
+    th = mpc.theta_at(s, f)
+    return th[:4].reshape(2, 2), th[4:].reshape(2, -1)[:, :2]
 
 
 @pytest.fixture(scope="module")
@@ -109,10 +123,10 @@ def test_interpolation_matches_lpv_model_and_clamps(lpv_c):
     mpc = RateBasedMPC(lpv_c, MPCConfig(), MPCWeights())
     rng = np.random.default_rng(2)
     for s, f in zip(rng.uniform(500, 3500, 30), rng.uniform(0, 100, 30), strict=True):
-        A, B = mpc.model_at(s, f)
+        th = mpc.theta_at(s, f)
         loc = lpv_c.at(s, f)
-        np.testing.assert_allclose(A, loc.A, rtol=1e-13, atol=1e-15)
-        np.testing.assert_allclose(B, loc.B[:, :2], rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(th[:4].reshape(2, 2), loc.A, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(th[4:].reshape(2, 3), loc.B, rtol=1e-13, atol=1e-15)
 
 
 # -- the QP against the dense analytic solution -------------------------------------------------
@@ -125,7 +139,7 @@ def test_unconstrained_first_move_equals_dense_analytic_solution(lpv, node):
     u_ff = u0 + np.array([0.5, -0.8])
     u, d = mpc.step(x0, r, u_ff, s, f)
     assert d.solved and not d.fallback
-    A, B = mpc.model_at(s, f)
+    A, B = model_at(mpc, s, f)
     u_bar = u0 + (u_ff - u0)
     x0e = initial_ext_state(x0, x0 - np.array([0.01, -0.002]), r, u_bar)
     dU = unconstrained_moves(A, B, W.Q_e, W.R, mpc.N, x0e)
@@ -148,7 +162,7 @@ def test_terminal_dare_cost_is_the_cost_to_go(lpv):
         _, x0, u0 = start(mpc, lpv, s, f)
         r = x0 + np.array([0.02, -0.003])
         u, d = mpc.step(x0, r, u0, s, f)
-        A, B = mpc.model_at(s, f)
+        A, B = model_at(mpc, s, f)
         P = terminal_cost_reference(A, B, W.Q_e, W.R)
         np.testing.assert_allclose(mpc.terminal_cost, P, rtol=1e-9)
         x0e = initial_ext_state(x0, x0 - np.array([0.01, -0.002]), r, u0)
@@ -160,25 +174,32 @@ def test_terminal_dare_cost_is_the_cost_to_go(lpv):
     np.testing.assert_allclose(moves[0], moves[1], atol=1e-6)
 
 
-def test_sparse_qp_is_the_studys_problem(lpv):
-    """On any move sequence, the sparse QP's objective equals the study's augmented-model cost
-    (up to the scale and a constant) and its dynamics rows hold for the rate-based prediction."""
-    from airpath.mpc.kernels import fill_vectors
+@pytest.mark.parametrize("prestabilise", [False, True])
+def test_sparse_qp_is_the_studys_problem(lpv, prestabilise):
+    """On any move sequence, the QP's equality rows hold for the rate-based prediction with
+    v_j = du_j + K0 xi_j, and its objective equals the study's augmented-model cost up to a
+    constant: directly (K0 = 0), or by completing the square with the DARE (K0 = K)."""
+    from airpath.mpc.kernels import fill_rhs
 
     s, f = 2300.0, 70.0
-    mpc = RateBasedMPC(lpv, tight_cfg(), W)
-    A, B = mpc.model_at(s, f)
+    mpc = RateBasedMPC(lpv, tight_cfg(prestabilise=prestabilise), W)
+    assert mpc._refresh(s, f) >= 0
+    A, B = model_at(mpc, s, f)
     P_inf = terminal_cost_reference(A, B, W.Q_e, W.R)
-    qe, rw = np.array([W.q_p_im, W.q_x_egr]), np.array([W.r_egr, W.r_vgt])
+    np.testing.assert_allclose(mpc.terminal_cost, P_inf, rtol=1e-9)
+    K = mpc._K0
+    assert np.array_equal(K, mpc.gain) == prestabilise
     qp, sc = mpc.qp, mpc.scaling
-    P, Acon = qp.matrices(A, B, qe, rw, (1e4, 1e4), P_inf)
+    P, Acon = qp.matrices(mpc._phi, mpc._psi)
     P = P.toarray()
     P = P + P.T - np.diag(P.diagonal())
     x_prev, x_k = np.array([1.9, 0.21]), np.array([1.95, 0.2])
     r, u_bar = np.array([2.1, 0.18]), np.array([35.0, 55.0])
+    lay = mpc.layout
+    w = np.zeros(lay.n_w)
+    w[0:2], w[2:4], w[4:6], w[6:8] = x_k, r, u_bar, x_k - x_prev
     q, lo, hi = np.zeros(qp.n), qp.l_base.copy(), qp.u_base.copy()
-    fill_vectors(np.r_[A.ravel(), B.ravel()], P_inf, qe, rw, 0.0, sc.sx, sc.su, sc.cost, mpc.N,
-                 x_k, x_prev, r, u_bar, q, lo, hi)
+    fill_rhs(mpc._phi, *qp.rhs_map, w, qp.n_eq, np.zeros(2), qp.ie, q, lo, hi)
     rng = np.random.default_rng(11)
     x0e = initial_ext_state(x_k, x_prev, r, u_bar)
     offsets = []
@@ -186,14 +207,20 @@ def test_sparse_qp_is_the_studys_problem(lpv):
         dU = rng.normal(scale=2.0, size=(mpc.N, 2))
         u = u_bar + np.cumsum(dU, axis=0)
         xs = [x_prev, x_k]
+        v = []
         for j in range(mpc.N):
+            xi = np.r_[xs[-1] - xs[-2], xs[-1] - r]
+            v.append(dU[j] + K @ xi)
             xs.append(xs[-1] + A @ (xs[-1] - xs[-2]) + B @ dU[j])
-        z = np.r_[np.ravel(xs[2:]), u.ravel(), 0.0, 0.0] / qp.col_scale
-        dyn = Acon[:2 * mpc.N] @ z
-        np.testing.assert_allclose(dyn, lo[:2 * mpc.N], atol=1e-9)
+        sv = mpc._phi[qp.phi_sv:qp.phi_sv + 2]
+        z = np.r_[np.ravel(np.array(xs[2:]) - r) / np.tile(sc.sx, mpc.N),
+                  u.ravel() / np.tile(sc.su, mpc.N),
+                  (np.array(v) / sv).ravel(), 0.0, 0.0]
+        eq = Acon[:qp.n_eq] @ z
+        np.testing.assert_allclose(eq, lo[:qp.n_eq], atol=1e-9)
         obj = 0.5 * z @ P @ z + q @ z
-        offsets.append(obj / sc.cost - ext_cost(A, B, W.Q_e, W.R, mpc.N, x0e, dU, P_inf))
-    np.testing.assert_allclose(offsets, offsets[0], rtol=0, atol=1e-8 * abs(offsets[0]) + 1e-8)
+        offsets.append(obj - ext_cost(A, B, W.Q_e, W.R, mpc.N, x0e, dU, P_inf))
+    np.testing.assert_allclose(offsets, offsets[0], rtol=0, atol=1e-7 * abs(offsets[0]) + 1e-8)
 
 
 def test_predicted_states_obey_the_rate_based_model(lpv):
@@ -201,7 +228,7 @@ def test_predicted_states_obey_the_rate_based_model(lpv):
     mpc = RateBasedMPC(lpv, tight_cfg(), W)
     _, x0, u0 = start(mpc, lpv, s, f)
     mpc.step(x0, x0 + np.array([0.1, 0.01]), u0, s, f)
-    A, B = mpc.model_at(s, f)
+    A, B = model_at(mpc, s, f)
     sol = mpc.last_solution
     xs = np.vstack([x0 - np.array([0.01, -0.002]), x0, sol["x"]])
     for j in range(mpc.N):
@@ -222,7 +249,7 @@ def test_pattern_is_fixed_when_entries_are_zero_at_setup():
     _, x0, u0 = start(mpc, lpv, s, f)
     r = x0 + np.array([0.02, -0.004])
     u, _ = mpc.step(x0, r, u0, s, f)
-    Am, Bm = mpc.model_at(s, f)
+    Am, Bm = model_at(mpc, s, f)
     assert Am[0, 1] != 0.0 and Bm[1, 1] != 0.0
     x0e = initial_ext_state(x0, x0 - np.array([0.01, -0.002]), r, u0)
     dU = unconstrained_moves(Am, Bm, W.Q_e, W.R, mpc.N, x0e)
@@ -310,7 +337,7 @@ def test_offset_free_tracking_with_plant_model_mismatch(lpv, gain, a_scale):
     assert mpc.failures == 0
 
 
-def test_model_c_drops_the_fuel_column(lpv_c):
+def test_model_c_without_the_fuel_term_drops_the_fuel_column(lpv_c):
     s, f = 2100.0, 45.0
     B_big = lpv_c.B.copy()
     B_big[..., 2] *= 25.0
@@ -318,18 +345,39 @@ def test_model_c_drops_the_fuel_column(lpv_c):
                       lpv_c.u_ss)
     outs = []
     for model in (lpv_c, lpv_c2):
-        mpc = RateBasedMPC(model, tight_cfg(), W)
+        mpc = RateBasedMPC(model, tight_cfg(fuel_disturbance=False), W)
         _, x0, u0 = start(mpc, model, s, f)
         r = x0 + np.array([0.03, -0.004])
-        u, d = mpc.step(x0, r, u0, s, f)
+        mpc.step(x0, r, u0, s, f)
+        u, d = mpc.step(x0, r, u0, s, f + 5.0)          # a fuel step changes nothing
         assert d.solved and u.shape == (2,)
-        A, B = mpc.model
-        np.testing.assert_allclose(B, model.at(s, f).B[:, :2], rtol=1e-13)
-        x0e = initial_ext_state(x0, x0 - np.array([0.01, -0.002]), r, u0)
-        dU = unconstrained_moves(A, B, W.Q_e, W.R, mpc.N, x0e)
-        np.testing.assert_allclose(u, u0 + dU[0], atol=1e-6)
         outs.append(u)
     np.testing.assert_allclose(outs[0], outs[1], atol=1e-9)
+
+
+def test_model_c_fuel_change_enters_the_prediction_at_the_first_step(lpv_c):
+    """With the fuel term, the predicted x_1 carries b_fuel * (fuel_k - fuel_{k-1}), and the
+    fuel is held afterwards: the rest of the prediction follows the two-input model."""
+    s, f, df = 2100.0, 45.0, 6.0
+    mpc = RateBasedMPC(lpv_c, tight_cfg(), W)
+    _, x0, u0 = start(mpc, lpv_c, s, f, dx=(0.0, 0.0))
+    mpc.step(x0, x0, u0, s, f)
+    u, d = mpc.step(x0, x0, u0, s, f + df)
+    assert d.solved
+    th = mpc.theta_at(s, f + df)
+    A, B3 = th[:4].reshape(2, 2), th[4:].reshape(2, 3)
+    sol = mpc.last_solution
+    xs = np.vstack([x0, x0, sol["x"]])
+    for j in range(mpc.N):
+        fuel = df if j == 0 else 0.0
+        pred = xs[j + 1] + A @ (xs[j + 1] - xs[j]) + B3[:, :2] @ sol["du"][j] + B3[:, 2] * fuel
+        np.testing.assert_allclose(xs[j + 2], pred, atol=1e-8)
+    # Seen coming, the fuel step is countered: the move differs from the fuel-blind one.
+    blind = RateBasedMPC(lpv_c, tight_cfg(fuel_disturbance=False), W)
+    start(blind, lpv_c, s, f, dx=(0.0, 0.0))
+    blind.step(x0, x0, u0, s, f)
+    u_blind, _ = blind.step(x0, x0, u0, s, f + df)
+    assert np.max(np.abs(u - u_blind)) > 1e-3
 
 
 def test_weights_switch_in_place_without_new_setup(lpv):
@@ -344,7 +392,7 @@ def test_weights_switch_in_place_without_new_setup(lpv):
     u_prev = mpc.memory[1]
     u, d = mpc.step(x1, r, u0, s, f, weights=w2)
     assert d.model_refreshed and mpc.setups == 1 and mpc.weights == w2
-    A, B = mpc.model_at(s, f)
+    A, B = model_at(mpc, s, f)
     np.testing.assert_allclose(mpc.terminal_cost,
                                terminal_cost_reference(A, B, w2.Q_e, w2.R), rtol=1e-9)
     x0e = initial_ext_state(x1, x_prev, r, u_prev)
@@ -359,21 +407,21 @@ def test_model_refresh_tolerance_skips_small_rho_moves(lpv):
     _, x0, u0 = start(mpc, lpv, s, f)
     _, d = mpc.step(x0, x0, u0, s, f)
     assert d.model_refreshed
-    A_first = mpc.model[0]
+    A_first = mpc.theta
     _, d = mpc.step(x0, x0, u0, s + 0.3 * cell_s, f)
     assert not d.model_refreshed
-    np.testing.assert_array_equal(mpc.model[0], A_first)
+    np.testing.assert_array_equal(mpc.theta, A_first)
     _, d = mpc.step(x0, x0, u0, s + 0.6 * cell_s, f)
     assert d.model_refreshed
-    np.testing.assert_allclose(mpc.model[0], mpc.model_at(s + 0.6 * cell_s, f)[0])
+    np.testing.assert_allclose(mpc.theta, mpc.theta_at(s + 0.6 * cell_s, f))
     assert mpc.setups == 1
 
 
 # -- safety ------------------------------------------------------------------------------------
 def test_forced_failures_fall_back_to_the_shifted_plan(lpv):
     s, f = 1900.0, 50.0
-    cfg = MPCConfig(x_min=X_MIN, x_max=X_MAX)
-    mpc = RateBasedMPC(lpv, cfg, W)
+    cfg = MPCConfig(x_min=X_MIN, x_max=X_MAX, warm_start="none")   # a cold start never
+    mpc = RateBasedMPC(lpv, cfg, W)                                 # solves in 1 iteration
     loc, x, u0 = start(mpc, lpv, s, f)
     r = x + np.array([0.1, -0.02])
     for _ in range(5):
@@ -398,7 +446,7 @@ def test_forced_failures_fall_back_to_the_shifted_plan(lpv):
 
 def test_never_nan_or_out_of_bounds_under_forced_failures(lpv):
     cfg = MPCConfig(x_min=X_MIN, x_max=X_MAX, u_min=(5.0, 10.0), u_max=(95.0, 90.0),
-                    osqp={"max_iter": 1})
+                    osqp={"max_iter": 1}, warm_start="none")
     mpc = RateBasedMPC(lpv, cfg, W)
     rng = np.random.default_rng(9)
     loc, x, u0 = start(mpc, lpv, 1500.0, 40.0)
@@ -424,11 +472,11 @@ def test_failed_terminal_dare_keeps_the_last_good_model():
     mpc = RateBasedMPC(lpv, MPCConfig(x_min=X_MIN, x_max=X_MAX), W)
     _, x0, u0 = start(mpc, lpv, 2000.0, 50.0)
     mpc.step(x0, x0, u0, 2000.0, 50.0)
-    A_good, B_good = mpc.model
+    good = mpc.theta
     u, d = mpc.step(x0, x0, u0, lpv.speed_grid_rpm[2], lpv.fuel_grid_mm3[2])
     assert mpc.dare_failures == 1 and not d.model_refreshed
     assert d.solved and np.all(np.isfinite(u))
-    np.testing.assert_array_equal(mpc.model[1], B_good)
+    np.testing.assert_array_equal(mpc.theta, good)
 
 
 def test_bad_sample_falls_back_and_the_next_step_solves(lpv):

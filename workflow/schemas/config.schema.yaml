@@ -220,9 +220,19 @@ properties:
       slack_weight: {$ref: "#/definitions/positive"}
       slack_linear_weight: {$ref: "#/definitions/nonnegative"}
       model_refresh_tol: {$ref: "#/definitions/nonnegative"}
-      warm_start: {enum: [shift, previous, none]}
+      warm_start: {enum: [lqr, shift, previous, none]}
       accept_inaccurate: {type: boolean}
       osqp: {type: object}
+      structure: {enum: [delayed, first_order]}
+      fuel_disturbance: {type: boolean}
+      estimator:
+        type: object
+        additionalProperties: false
+        required: [kind]
+        properties:
+          kind: {enum: [kalman, difference]}
+          measurement_std: {type: array, items: {$ref: "#/definitions/positive"}, minItems: 2, maxItems: 2}
+          process_std: {type: array, items: {$ref: "#/definitions/positive"}, minItems: 2, maxItems: 2}
   tuning:
     type: object
     additionalProperties: false

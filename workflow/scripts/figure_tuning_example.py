@@ -9,7 +9,7 @@ from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet
 from airpath.logs import run_logged
 from airpath.lpv import LPVModel
-from airpath.mpc import MODEL_STRUCTURE, MPCConfig
+from airpath.mpc import MPCConfig
 from airpath.report.tuning_figures import tuning_example_figure
 from airpath.tuning import OperatingPoint
 from airpath.tuning.regions import REGION_LABELS
@@ -24,8 +24,8 @@ def main(log, smk):
     region = table.lookup(ex["speed_rpm"], ex["fuel_mm3"])
     model = ex["model"]
     lpv_path = [p for p in smk.input.lpv if p.endswith(f"model_{model}.parquet")][0]
-    lpv = LPVModel.from_table(read_parquet(lpv_path), structure=MODEL_STRUCTURE)
     cfg = MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc")
+    lpv = LPVModel.from_table(read_parquet(lpv_path), structure=cfg.structure)
     tuned = weights_by_region(read_parquet(smk.input.weights), model)[region]
     start = mpc_weights({k: 10.0 ** v for k, v in tun["search"]["start_log10"].items()},
                         tun["x_egr_scale"])

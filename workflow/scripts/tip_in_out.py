@@ -11,7 +11,7 @@ from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_csv, write_parquet
 from airpath.logs import run_logged
 from airpath.lpv import LPVModel
-from airpath.mpc import MODEL_STRUCTURE, MPCConfig
+from airpath.mpc import MPCConfig
 from airpath.report.tables import tip_in_out_table
 
 
@@ -27,7 +27,7 @@ def main(log, smk):
     runs, metrics = [], {}
     for path in smk.input.lpv:
         model = path.split("model_")[-1][0]
-        lpv = LPVModel.from_table(read_parquet(path), source=path, structure=MODEL_STRUCTURE)
+        lpv = LPVModel.from_table(read_parquet(path), source=path, structure=cfg.structure)
         for direction, (f0, f1) in (("tip_in", (tip["fuel_low_mm3"], tip["fuel_high_mm3"])),
                                     ("tip_out", (tip["fuel_high_mm3"], tip["fuel_low_mm3"]))):
             traj = step_trajectory(maps, tip["speed_rpm"], f0, f1, tip["t_before_s"],

@@ -12,7 +12,7 @@ from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
 from airpath.lpv import LPVModel
-from airpath.mpc import MODEL_STRUCTURE, MPCConfig
+from airpath.mpc import MPCConfig
 from airpath.tuning import representative_points
 
 
@@ -35,9 +35,9 @@ def main(log, smk):
                                    u_max=mpc["u_max"])
     else:
         start, bounds = tun["search"]["start_log10"], tun["search"]["bounds_log10"]
-        lpv = LPVModel.from_table(read_parquet(smk.input.lpv), source=smk.input.lpv,
-                                  structure=MODEL_STRUCTURE)
         cfg = MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc")
+        lpv = LPVModel.from_table(read_parquet(smk.input.lpv), source=smk.input.lpv,
+                                  structure=cfg.structure)
 
         def make_controller(w):
             return RegionScheduledMPC(family, lpv, cfg,

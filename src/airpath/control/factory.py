@@ -9,7 +9,7 @@ from airpath.closed_loop import Controller, FeedForwardOnly
 from airpath.control.mpc_controller import RegionScheduledMPC, weights_by_region
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
-from airpath.mpc import MODEL_STRUCTURE, MPCConfig
+from airpath.mpc import MPCConfig
 from airpath.tuning.regions import RegionTable
 
 CONTROLLERS = ("mpc_A", "mpc_B", "mpc_C", "ff_only", "pi")
@@ -59,10 +59,10 @@ def controller_from_files(name: str, *, mpc: dict, dt_s: float, regions: str | N
     if name.startswith("mpc_"):
         if lpv is None or weights is None:
             raise InputError(name, "inputs", "the LPV table and the tuned weights")
+        cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
         kw.update(lpv=LPVModel.from_table(read_parquet(lpv), source=lpv,
-                                            structure=MODEL_STRUCTURE),
-                  weights=read_parquet(weights),
-                  mpc_cfg=MPCConfig.from_dict(dict(mpc), source="config: mpc"))
+                                            structure=cfg.structure),
+                  weights=read_parquet(weights), mpc_cfg=cfg)
     elif name == "pi":
         if pi_gains is None:
             raise InputError(name, "inputs", "the tuned PI gains")

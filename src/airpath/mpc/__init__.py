@@ -8,8 +8,9 @@
 
 from airpath.mpc.config import DEFAULT_OSQP, MPCConfig, MPCWeights
 from airpath.mpc.controller import RateBasedMPC, StepDiagnostics
+from airpath.mpc.estimator import EstimatorConfig
+from airpath.mpc.layout import RateLayout
 from airpath.mpc.model import (
-    MODEL_STRUCTURE,
     augmented_model,
     condensed_cost,
     error_model,
@@ -24,10 +25,11 @@ from airpath.mpc.model import (
 
 __all__ = [
     "DEFAULT_OSQP",
-    "MODEL_STRUCTURE",
+    "EstimatorConfig",
     "MPCConfig",
     "MPCWeights",
     "RateBasedMPC",
+    "RateLayout",
     "StepDiagnostics",
     "augmented_model",
     "condensed_cost",

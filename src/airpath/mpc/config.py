@@ -13,30 +13,27 @@ import numpy as np
 
 from airpath.errors import InputError
 
-# Real-time defaults, chosen with benchmarks/mpc_step.py and closed loops on the identified
-# engine models. Tolerances apply to the internally scaled problem (states and inputs scaled to
-# their bound ranges). Polishing is essential on the engine's models: their input gains are
-# small (1e-5..1e-3 bar per % per step) and A is close to 1, so ADMM stopped at 1e-3 leaves the
-# first move several % off (mean |du - du_exact| 17 % over a 120 s WHTC closed loop, tracking
-# errors nearly doubled); one polish step on the guessed active set makes it exact (mean 0.5 %,
-# tracking equal to a 1e-7 run) for 0.07 ms more. Tighter ADMM tolerances without polishing
-# (1e-5) cost more and stay worse (mean 6 %). alpha 1.6 rather than 1.0: 1.0 converges in
-# fewer iterations but polishes from a worse active-set guess (mean 1.4 %). The residual-only
-# termination test (no duality-gap test) shortens the long tails; a check every 5 iterations
-# costs less than it saves. OSQP's own Ruiz scaling is off: the problem is scaled already, and
-# OSQP would redo the equilibration on every matrix update. The iteration cap bounds the worst
-# case (200 iterations, about 1 ms) well inside the 20 ms period; a capped solve falls back
-# safely. No time limit: a wall-clock cap would make results depend on the machine's load.
+# Real-time defaults, chosen with benchmarks/mpc_step.py (its weight sweep and closed loops).
+# Tolerances apply to the internally scaled problem (qp.py: states and inputs scaled to their
+# bound ranges, model rows 300 times tighter, cost scaled per step). Each step starts OSQP at
+# the saturated LQR plan: when no bound is active this is the optimum with its exact duals and
+# OSQP stops at its first check, without polishing. Otherwise one polish on the guessed active
+# set makes the first move exact for a few tenths of a ms; alpha 1.6; the residual-only test
+# (no duality-gap test) every 5 iterations; adaptive rho every 50. OSQP's own Ruiz scaling is
+# off: the problem is scaled already, and OSQP would redo the equilibration on every matrix
+# update. The cap (400 iterations, about 3 ms) bounds the worst case well inside the 20 ms
+# period (the sweep's worst solve needs about 170); a capped solve falls back safely. No time
+# limit: a wall-clock cap would make results depend on the machine's load.
 DEFAULT_OSQP: dict[str, Any] = {
     "eps_abs": 1e-3,
     "eps_rel": 1e-3,
-    "max_iter": 200,
+    "max_iter": 400,
     "check_termination": 5,
     "check_dualgap": False,
     "polishing": True,
     "warm_starting": True,
     "adaptive_rho": True,
-    "adaptive_rho_interval": 25,
+    "adaptive_rho_interval": 50,
     "verbose": False,
     "scaling": 0,
     "rho": 0.1,
@@ -46,7 +43,8 @@ _OSQP_KEYS = set(DEFAULT_OSQP) | {
     "sigma", "eps_prim_inf", "eps_dual_inf", "scaled_termination", "adaptive_rho_fraction",
     "adaptive_rho_tolerance", "delta", "polish_refine_iter", "rho_is_vec", "time_limit",
 }
-WARM_START_MODES = ("shift", "previous", "none")
+WARM_START_MODES = ("lqr", "shift", "previous", "none")
+STRUCTURES = ("delayed", "first_order")
 SOURCE = "config mpc"
 
 
@@ -136,7 +134,10 @@ class MPCConfig:
     by more than this fraction of a grid cell on either axis since the last refresh (0 = every
     step). warm_start: "shift" (previous solution moved one stage), "previous" (OSQP's own) or
     "none". accept_inaccurate: treat OSQP's "solved inaccurate" as solved. active_tol: a bound
-    counts as active within this fraction of its range.
+    counts as active within this fraction of its range. structure: the LPV structure the
+    controllers predict with (airpath.structure; "first_order" is the study's). fuel_disturbance:
+    Model C's fuel change enters the prediction as a measured disturbance. estimator: the state
+    estimate (airpath.mpc.estimator.EstimatorConfig or its mapping).
     """
 
     horizon: int = 50
@@ -149,9 +150,13 @@ class MPCConfig:
     slack_linear_weight: float = 0.0
     osqp: dict = field(default_factory=dict)
     model_refresh_tol: float = 0.0
-    warm_start: str = "shift"
+    warm_start: str = "lqr"
     accept_inaccurate: bool = False
     active_tol: float = 1e-3
+    structure: str = "delayed"
+    fuel_disturbance: bool = True
+    estimator: Any = None
+    prestabilise: bool = False
 
     def __post_init__(self):
         try:
@@ -201,6 +206,15 @@ class MPCConfig:
         if not isinstance(self.accept_inaccurate, bool):
             raise InputError(SOURCE, "accept_inaccurate", "true or false", self.accept_inaccurate)
         object.__setattr__(self, "osqp", _osqp_settings(self.osqp))
+        if self.structure not in STRUCTURES:
+            raise InputError(SOURCE, "structure", f"one of {STRUCTURES}", self.structure)
+        if not isinstance(self.prestabilise, bool):
+            raise InputError(SOURCE, "prestabilise", "true or false", self.prestabilise)
+        if not isinstance(self.fuel_disturbance, bool):
+            raise InputError(SOURCE, "fuel_disturbance", "true or false", self.fuel_disturbance)
+        from airpath.mpc.estimator import EstimatorConfig
+
+        object.__setattr__(self, "estimator", EstimatorConfig.from_dict(self.estimator))
 
     @property
     def osqp_settings(self) -> dict[str, Any]:

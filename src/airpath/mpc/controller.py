@@ -19,11 +19,22 @@ import scipy.sparse as sp
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc.config import MPCConfig, MPCWeights
-from airpath.mpc.kernels import fill_vectors, interp_model, read_solution, refresh_values
-from airpath.mpc.model import MODEL_STRUCTURE
+from airpath.mpc.estimator import input_term, kf_correct, kf_predict, transition
+from airpath.mpc.kernels import (
+    affine_into,
+    exact_duals,
+    fill_rhs,
+    interp_model,
+    lqr_rollout,
+    read_solution,
+    refresh_values,
+    shift_state_bounds,
+)
+from airpath.mpc.layout import RateLayout
 from airpath.mpc.qp import SparseQPStructure, default_scaling
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_RESCALE_LOG = math.log(4.0)   # re-scale the cost when it is off by more than this factor
 _SOLVED_INACCURATE = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 
 
@@ -96,52 +107,58 @@ class _Solver:
 
 
 class RateBasedMPC:
-    """The study's rate-based MPC on an LPV model.
+    """The study's rate-based MPC on an LPV model of any structure (airpath.structure).
 
-    lpv: airpath.lpv.LPVModel with 2 inputs (Models A, B) or 3 (Model C; the fuel column of B
-    is dropped because fuel is fixed over the horizon). The controller keeps x_{k-1}, u_{k-1}
-    and u_ff_{k-1}; call reset() before the first step.
+    lpv: airpath.lpv.LPVModel with 2 inputs (Models A, B) or 3 (Model C). With
+    cfg.fuel_disturbance, Model C's fuel regressors carry the measured fuel change
+    (df_0 = fuel_k - fuel_{k-1}, held afterwards); otherwise the fuel column is dropped as in
+    the study's form, where scheduling on the current fuel makes it inert. The state estimate
+    is cfg.estimator (`estimator.py`). Call reset() before the first step.
 
-    Counters since reset(): failures (fallback events), steps, refreshes (model and terminal
-    cost recomputed), dare_failures; setups counts OSQP setups (always 1). cfg.dt_s must be the
-    LPV model's sample time (the model is used as identified, not resampled).
+    Counters since reset(): failures (fallback events), steps, refreshes (model, DARE and gain
+    recomputed), dare_failures, lqr_exact (steps whose unconstrained optimum was feasible and
+    started the solver); setups counts OSQP setups (always 1). cfg.dt_s must be the LPV
+    model's sample time (the model is used as identified, not resampled).
     """
 
     def __init__(self, lpv: LPVModel, cfg: MPCConfig, weights: MPCWeights):
         if lpv.n_inputs not in (2, 3):
             raise InputError(lpv.name or "LPV model", "B", "2 or 3 inputs", lpv.n_inputs)
-        if lpv.structure.name != MODEL_STRUCTURE:
-            raise InputError(lpv.name or "LPV model", "structure",
-                             f"the {MODEL_STRUCTURE!r} structure this QP is written for",
-                             lpv.structure.spec)
         if not isinstance(cfg, MPCConfig):
             raise InputError("RateBasedMPC", "cfg", "an MPCConfig", type(cfg).__name__)
         self.lpv = lpv
         self.cfg = cfg
         self.N = cfg.horizon
-        ns, nf = lpv.A.shape[:2]
-        self._table = np.ascontiguousarray(np.concatenate(
-            [lpv.A.reshape(ns, nf, 4), lpv.B[..., :2].reshape(ns, nf, 4)], axis=2))
+        self.layout = lay = RateLayout.build(lpv.structure,
+                                             cfg.fuel_disturbance and lpv.n_inputs == 3)
+        self._table = lay.table(lpv)
         self._sgrid = np.ascontiguousarray(lpv.speed_grid_rpm, dtype=float)
         self._fgrid = np.ascontiguousarray(lpv.fuel_grid_mm3, dtype=float)
         self._cell = np.array([np.mean(np.diff(self._sgrid)), np.mean(np.diff(self._fgrid))])
+        self._xi_maps = tuple(a for m in lay.xi_maps() for a in m)
         self._set_weights(weights)
         self._mu = np.asarray(cfg.slack_weight, dtype=float)
-        self._lin = float(cfg.slack_linear_weight)
-        self.scaling = default_scaling(cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max,
-                                       self._qe, self._r)
-        self.qp = SparseQPStructure(self.N, cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max,
-                                    self.scaling)
+        self.scaling = sc = default_scaling(cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max)
+        self._lin_sx = cfg.slack_linear_weight * sc.sx
+        self.qp = q = SparseQPStructure(lay, self.N, cfg.x_min, cfg.x_max, cfg.u_min,
+                                        cfg.u_max, sc)
         self._u_min = np.asarray(cfg.u_min, float)
         self._u_max = np.asarray(cfg.u_max, float)
-        q = self.qp
+        n = lay.n_xi
+        self._phi = np.zeros(q.n_phi)
+        self._psi = np.zeros(q.n_psi)
+        self._A_xi = np.zeros((n, n))
+        self._B_xi = np.zeros((n, 2))
+        self._P_xi = np.zeros((n, n))
+        self._K = np.zeros((2, n))
+        self._K0 = np.zeros((2, n))
+        self._W0 = np.zeros((2, 2))
+        self._y_ws = np.zeros(q.m)
         self._Ax = np.empty(q.A_map[0].shape[0])
         self._Px = np.empty(q.P_map[0].shape[0])
-        self._flat = np.empty(8)
-        self._P_inf = np.empty((4, 4))
         self._q = np.zeros(q.n)
         # The extension takes bounds as they are: infinities must be OSQP's own.
-        big = float(osqp.constant("OSQP_INFTY"))
+        big = self._big = float(osqp.constant("OSQP_INFTY"))
         self._l = np.maximum(q.l_base, -big)
         self._u = np.minimum(q.u_base, big)
         # Any valid model will do for the setup: every value is overwritten before each solve.
@@ -155,18 +172,29 @@ class RateBasedMPC:
         self._prob.setup(P, self._q, A, self._l, self._u, **cfg.osqp_settings)
         self._solver = _Solver(self._prob)
         self.setups = 1   # OSQP setups done by this controller; stays 1 (values change in place)
+        self._cost_scale = 1.0
+        self._exact = False
         self._su_lo = q.l_base[q.r_u:q.r_u + 2].copy()
         self._su_hi = q.u_base[q.r_u:q.r_u + 2].copy()
-        self._sx_lo = q.l_base[q.r_xlo:q.r_xlo + 2].copy()
-        self._sx_hi = q.u_base[q.r_xhi:q.r_xhi + 2].copy()
         self._plan_new = np.zeros((self.N, 2))
         self._eps = np.zeros(2)
         self._zeros_n = np.zeros(q.n)
         self._zeros_m = np.zeros(q.m)
+        self._z_ws = np.zeros(q.n)
+        self._w = np.zeros(lay.n_w)
+        # xi_0 = w[_xi_w] (then e -= r): the reference helper's index map, once.
+        self._xi_w = np.array([_xi_source(lay, s) for s in range(n)], dtype=np.int64)
+        self._reg_q = np.array([qq for qq, _ in lay.regressors], dtype=np.int64)
+        self._reg_l = np.array([ll for _, ll in lay.regressors], dtype=np.int64)
+        self._n_eta = 2 + 2 * lay.na
+        est = cfg.estimator
+        self._r_v = np.square(np.asarray(est.measurement_std, float))
+        self._q_w = np.square(np.asarray(est.process_std, float))
         self.failures = 0
         self.steps = 0
         self.refreshes = 0
         self.dare_failures = 0
+        self.lqr_exact = 0
         self._z_prev = None
         self._plan = np.zeros((self.N, 2))
         self._ready = False
@@ -182,19 +210,29 @@ class RateBasedMPC:
     def reset(self, x0, u0, u_ff0):
         """Start a run: x_{-1} = x0 (2,) [bar, -], u_{-1} = u0 and u_ff_{-1} = u_ff0 (2,) [%].
 
-        Also clears the failure count, the stored plan and the solver's warm start.
+        The history before the start is steady (no moves, no fuel change). Also clears the
+        counters, the stored plan, the estimate's covariance and the solver's warm start.
         """
         self._x_prev = _vec2(x0, "x0")
         self._u_prev = _vec2(u0, "u0")
         self._uff_prev = _vec2(u_ff0, "u_ff0")
+        lay = self.layout
+        self._eta = np.zeros(self._n_eta)
+        self._eta[:2] = self._x_prev
+        self._P_eta = np.diag(np.concatenate([self._r_v, np.tile(self._q_w, lay.na)]))
+        self._y_prev = self._x_prev.copy()
+        self._du_hist = np.zeros((2, max(lay.L) + 1))
+        self._df_hist = np.zeros(lay.L_f + 2)
+        self._fuel_prev = math.nan
         self._plan = np.zeros((self.N, 2))   # planned du_j of the last accepted solution
         self._plan_age = 0
         self._z_prev = None
-        self._y_prev = None
+        self._yd_prev = None
         self._rho_applied = None
         self.failures = 0
         self.steps = 0
         self.refreshes = 0
+        self.lqr_exact = 0
         self._ready = True
 
     def update_osqp_settings(self, **settings):
@@ -207,15 +245,16 @@ class RateBasedMPC:
     def last_solution(self) -> dict[str, np.ndarray] | None:
         """The last accepted QP solution in physical units, or None before the first one.
 
-        x (N, 2) predicted x_1..x_N [bar, -], u (N, 2) planned u_0..u_{N-1} [%], du (N, 2) [%],
+        x (N, 2) predicted x_1..x_N [bar, -] (solved as x - r), u (N, 2) planned u_0..u_{N-1}
+        [%], du (N, 2) [%],
         eps (2,) slack [bar, -].
         """
         if self._z_prev is None:
             return None
         q, sc = self.qp, self.scaling
         z = self._z_prev
-        return {"x": z[q.ix:q.iu].reshape(self.N, 2) * sc.sx,
-                "u": z[q.iu:q.ie].reshape(self.N, 2) * sc.su,
+        return {"x": z[q.ix:q.iu].reshape(self.N, 2) * sc.sx + self._r_solved,
+                "u": z[q.iu:q.iv].reshape(self.N, 2) * sc.su,
                 "du": self._plan.copy(),
                 "eps": np.maximum(z[q.ie:], 0.0) * sc.sx}
 
@@ -225,26 +264,43 @@ class RateBasedMPC:
         return self._x_prev.copy(), self._u_prev.copy(), self._uff_prev.copy()
 
     @property
-    def terminal_cost(self) -> np.ndarray:
-        """P_inf (4, 4) on [dx, e] at the last refresh (physical units)."""
-        return self._P_inf.copy()
+    def theta(self) -> np.ndarray:
+        """The model's coefficient vector (layout order) at the last refresh."""
+        return self._phi[:self.layout.n_theta].copy()
 
     @property
-    def model(self) -> tuple[np.ndarray, np.ndarray]:
-        """(A (2, 2), B (2, 2)) used by the QP at the last refresh."""
-        return self._flat[:4].reshape(2, 2).copy(), self._flat[4:].reshape(2, 2).copy()
+    def estimate(self) -> np.ndarray:
+        """The state estimate eta = [x_hat (2), dx_hat (2 na)] the last step used or predicted."""
+        return self._eta.copy()
 
-    def model_at(self, speed_rpm: float, fuel_mm3: float) -> tuple[np.ndarray, np.ndarray]:
-        """(A, B) the controller would use at rho, fuel column dropped."""
-        out = np.empty(8)
+    @property
+    def terminal_cost(self) -> np.ndarray:
+        """P (n_xi, n_xi) on the augmented state xi at the last refresh (physical units)."""
+        return self._P_xi.copy()
+
+    @property
+    def gain(self) -> np.ndarray:
+        """K (2, n_xi) of the DARE at the last refresh: the unconstrained move is -K xi_0."""
+        return self._K.copy()
+
+    @property
+    def augmented_model(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A_xi, B_xi) at the last refresh."""
+        return self._A_xi.copy(), self._B_xi.copy()
+
+    def theta_at(self, speed_rpm: float, fuel_mm3: float) -> np.ndarray:
+        """The model's coefficient vector theta (layout order) the controller uses at rho."""
+        out = np.empty(self._table.shape[2])
         interp_model(self._table, self._sgrid, self._fgrid, float(speed_rpm), float(fuel_mm3),
                      out)
-        return out[:4].reshape(2, 2), out[4:].reshape(2, 2)
+        return out
 
     def _refresh(self, speed: float, fuel: float) -> int:
         q = self.qp
         return refresh_values(self._table, self._sgrid, self._fgrid, speed, fuel, self._qe,
-                              self._r, self._mu, *q.A_map, *q.P_map, self._flat, self._P_inf,
+                              self._r, self._mu, self.cfg.prestabilise, *self._xi_maps,
+                              self.layout.i_e, *q.A_map, *q.P_map, self._phi, self._psi,
+                              self._A_xi, self._B_xi, self._P_xi, self._K, self._K0, self._W0,
                               self._Ax, self._Px)
 
     def _needs_refresh(self, speed: float, fuel: float) -> bool:
@@ -256,6 +312,61 @@ class RateBasedMPC:
         ds = abs(speed - self._rho_applied[0]) / self._cell[0]
         df = abs(fuel - self._rho_applied[1]) / self._cell[1]
         return max(ds, df) > tol
+
+    # -- estimate and memory ------------------------------------------------------------------
+    def _estimate(self, y):
+        """Measurement update of eta with y_k (2,)."""
+        if self.cfg.estimator.kind == "kalman":
+            kf_correct(self._eta, self._P_eta, y, self._r_v)
+        else:   # the study's: x_hat = y_k, dx_hat = y_k - y_{k-1} (older lags shift)
+            self._eta[4:] = self._eta[2:-2].copy()
+            self._eta[2:4] = y - self._y_prev
+            self._eta[:2] = y
+        self._y_prev = y
+
+    def _known_values(self, r_k, u_bar, df0):
+        lay, w = self.layout, self._w
+        w[0:2] = self._eta[:2]
+        w[2:4] = r_k
+        w[4:6] = u_bar
+        w[6:6 + 2 * lay.na] = self._eta[2:]
+        o = 6 + 2 * lay.na
+        for qq in range(2):
+            L = lay.L[qq]
+            w[o:o + L] = self._du_hist[qq, :L]
+            o += L
+        if lay.L_f >= 0:
+            w[o] = df0
+            w[o + 1:o + 1 + lay.L_f] = self._df_hist[:lay.L_f]
+        return w
+
+    def _remember(self, u_k, u_bar, u_ff_k, df0, x_k):
+        """Shift the move and fuel registers and predict eta_{k+1} with the model at rho_k."""
+        self._du_hist[:, 1:] = self._du_hist[:, :-1]
+        self._du_hist[:, 0] = u_k - u_bar
+        self._df_hist[1:] = self._df_hist[:-1]
+        self._df_hist[0] = df0
+        if self.cfg.estimator.kind == "kalman":
+            kf_predict(self._eta, self._P_eta, self._phi, self.layout.na, self._reg_q,
+                       self._reg_l, self._du_hist, self._df_hist, self._q_w)
+        self._u_prev = u_k
+        self._uff_prev = u_ff_k
+        if x_k is not None:
+            self._x_prev = x_k
+
+    def _exact_mode(self, exact: bool):
+        """Settings for a start at the exact optimum (the feasible LQR rollout, zero duals):
+        ADMM is at its fixed point, so the first residual check ends it and polishing (a
+        second factorisation, ~0.25 ms) has nothing to correct; otherwise the configured ones."""
+        if exact == self._exact:
+            return
+        s = self.cfg.osqp_settings
+        if exact:
+            self._prob.update_settings(polishing=False, check_termination=1)
+        else:
+            self._prob.update_settings(polishing=s["polishing"],
+                                       check_termination=s["check_termination"])
+        self._exact = exact
 
     # -- the control step ---------------------------------------------------------------------
     def step(self, x_k, r_k, u_ff_k, speed_rpm, fuel_mm3, weights: MPCWeights | None = None):
@@ -280,66 +391,104 @@ class RateBasedMPC:
         self.steps += 1
         ff_ok = math.isfinite(u_ff_k[0]) and math.isfinite(u_ff_k[1])
         u_bar = self._u_prev + u_ff_k - self._uff_prev if ff_ok else self._u_prev.copy()
-        if not (ff_ok and math.isfinite(speed) and math.isfinite(fuel)
-                and math.isfinite(x_k[0]) and math.isfinite(x_k[1])
+        fuel_ok = math.isfinite(fuel)
+        df0 = fuel - self._fuel_prev if fuel_ok and math.isfinite(self._fuel_prev) else 0.0
+        if fuel_ok:
+            self._fuel_prev = fuel
+        x_ok = math.isfinite(x_k[0]) and math.isfinite(x_k[1])
+        if not (ff_ok and math.isfinite(speed) and fuel_ok and x_ok
                 and math.isfinite(r_k[0]) and math.isfinite(r_k[1])):
             # A bad sample must not stop the engine's controller: fall back, count, carry on.
             return self._fallback(t0, u_bar, "invalid input", 0, 0, False,
-                                  x_k if math.isfinite(x_k.sum()) else None,
-                                  u_ff_k if ff_ok else None)
+                                  x_k if x_ok else None, u_ff_k if ff_ok else self._uff_prev,
+                                  df0)
+        self._estimate(x_k)
 
         refreshed = False
         if weights is not None and weights != self.weights:
             self._set_weights(weights)
             self._rho_applied = None
-        sc = self.scaling
+        sc, q = self.scaling, self.qp
         try:
             if self._needs_refresh(speed, fuel):
                 if self._refresh(speed, fuel) >= 0:
-                    self._solver.update_mat(self._Px, self._Ax)
                     self._rho_applied = (speed, fuel)
                     self.refreshes += 1
                     refreshed = True
                 else:   # keep the last good model and terminal cost
                     self.dare_failures += 1
-            fill_vectors(self._flat, self._P_inf, self._qe, self._r, self._lin, sc.sx, sc.su,
-                         sc.cost, self.N, x_k, self._x_prev, r_k, u_bar, self._q, self._l,
-                         self._u)
+            w = self._known_values(r_k, u_bar, df0)
+            fill_rhs(self._phi, *q.rhs_map, w, q.n_eq, self._lin_sx, q.ie, self._q, self._l,
+                     self._u)
+            shift_state_bounds(q.x_min_scaled, q.x_max_scaled, r_k, sc.sx, self.N, q.r_xlo,
+                               q.r_xhi, self._l, self._u, self._big)
+            sx_lo = q.x_min_scaled - r_k / sc.sx
+            sx_hi = q.x_max_scaled - r_k / sc.sx
+            xi0 = w[self._xi_w]
+            xi0[self.layout.i_e:] -= r_k
+            exact, cost = lqr_rollout(self._A_xi, self._B_xi, self._K, self._K0, self._P_xi,
+                                      self._qe, self._r, self._mu, xi0, w[0:2] - r_k, u_bar,
+                                      self.N, sc.sx, sc.su, self._su_lo, self._su_hi, sx_lo,
+                                      sx_hi, q.ix, q.iu, q.iv, q.ie,
+                                      self._phi[q.phi_sv:q.phi_sv + 2], self._z_ws)
+            # The cost is scaled by the saturated plan's cost (an upper bound of the optimum),
+            # so the duals of active bounds are O(1) for ADMM whatever the weights and the
+            # distance to the target (docs/mpc-prestabilised-qp.md).
+            c_new = self._cost_scale
+            if not exact and math.isfinite(cost):
+                c_new = 1.0 / max(cost, 1e-12)
+            if refreshed or abs(math.log(c_new / self._cost_scale)) > _RESCALE_LOG:
+                self._cost_scale = c_new
+                affine_into(*q.P_map, self._psi * c_new, self._Px)
+                self._solver.update_mat(self._Px, self._Ax)
+            self._q[q.ie:] = self._lin_sx * self._cost_scale
             self._solver.update_vec(self._q, self._l, self._u)
             mode = self.cfg.warm_start
-            if mode == "shift" and self._z_prev is not None:
-                self._solver.warm_start(self._z_prev[self.qp.shift_z],
-                                        self._y_prev[self.qp.shift_y])
+            if mode == "lqr":
+                self._exact_mode(exact)
+                self.lqr_exact += int(exact)
+                if exact:
+                    exact_duals(self._Px, q.P_indices, q.P_indptr, self._Ax, q.A_indices,
+                                q.A_indptr, self._z_ws, self._q, q.ix, q.iu,
+                                q.iv, q.ie, q.r_dyn, q.r_def, self._y_ws)
+                    self._solver.warm_start(self._z_ws, self._y_ws)
+                elif self._yd_prev is None:
+                    self._solver.warm_start(self._z_ws, self._zeros_m)
+                else:   # the bounds active last step are likely active now: keep their duals
+                    self._solver.warm_start(self._z_ws, self._yd_prev[q.shift_y]
+                                            * (self._cost_scale / self._c_solved))
+            elif mode == "shift" and self._z_prev is not None:
+                self._solver.warm_start(self._z_prev[q.shift_z], self._yd_prev[q.shift_y])
             elif mode == "none":
                 self._solver.warm_start(self._zeros_n, self._zeros_m)
             z, y, status_val, status, iters, osqp_s = self._solver.solve()
         except (ValueError, RuntimeError, osqp.OSQPException) as exc:
             # e.g. a KKT matrix OSQP cannot factorise: the engine still gets a safe input.
             return self._fallback(t0, u_bar, f"solver error: {exc}", -1, 0, refreshed, x_k,
-                                  u_ff_k)
+                                  u_ff_k, df0)
         ok = status_val == _SOLVED or (self.cfg.accept_inaccurate
                                        and status_val == _SOLVED_INACCURATE)
         if ok:
             ok, n_u, n_x = read_solution(
-                z, self.N, sc.su, sc.sx, u_bar, self._su_lo, self._su_hi, self._sx_lo,
-                self._sx_hi, self.cfg.active_tol, self._plan_new, self._eps)
+                z, self.N, q.iu, q.ie, sc.su, sc.sx, u_bar, self._su_lo, self._su_hi,
+                sx_lo, sx_hi, self.cfg.active_tol, self._plan_new, self._eps)
         if not ok:
             return self._fallback(t0, u_bar, status, status_val, iters, refreshed, x_k, u_ff_k,
-                                  osqp_s)
+                                  df0, osqp_s)
         self._plan, self._plan_new = self._plan_new, self._plan
         self._plan_age = 0
         # The QP enforces the bounds to its tolerance; the clip makes them exact.
         u_k = np.minimum(np.maximum(u_bar + self._plan[0], self._u_min), self._u_max)
         self._z_prev = z
-        self._y_prev = y
-        self._x_prev = x_k
-        self._u_prev = u_k
-        self._uff_prev = u_ff_k
+        self._yd_prev = y
+        self._r_solved = r_k
+        self._c_solved = self._cost_scale
+        self._remember(u_k, u_bar, u_ff_k, df0, x_k)
         dt = (time.perf_counter() - t0) * 1e3
         return u_k.copy(), StepDiagnostics(dt, iters, status, status_val, True, self._eps.copy(),
                                            n_u, n_x, False, refreshed, osqp_s * 1e3)
 
-    def _fallback(self, t0, u_bar, status, status_val, iters, refreshed, x_k, u_ff_k,
+    def _fallback(self, t0, u_bar, status, status_val, iters, refreshed, x_k, u_ff_k, df0,
                   osqp_s=0.0):
         """Apply the shifted previous plan (a hold once it is used up); never NaN, in bounds."""
         self.failures += 1
@@ -350,14 +499,91 @@ class RateBasedMPC:
             u_k = self._u_prev.copy()
         u_k = np.minimum(np.maximum(u_k, self._u_min), self._u_max)
         # The solver's iterate is not a solution: the next warm start uses the last solution.
-        self._u_prev = u_k
-        if x_k is not None:
-            self._x_prev = x_k
-        if u_ff_k is not None:
-            self._uff_prev = u_ff_k
+        self._remember(u_k, u_bar, u_ff_k, df0, x_k)
         dt = (time.perf_counter() - t0) * 1e3
         return u_k.copy(), StepDiagnostics(dt, int(iters), str(status), int(status_val), False,
                                            np.zeros(2), 0, 0, True, refreshed, osqp_s * 1e3)
+
+    # -- the linear controller (stability certificate) ------------------------------------
+    def linear_feedback(self, speed_rpm: float, fuel_mm3: float):
+        """The unconstrained controller at a frozen point as a linear system (Ac, Bc, Cc, Dc).
+
+        Deviation variables around the point (reference, feed-forward and fuel held): the
+        controller state c = [eta_{k|k-1} (kalman) or the past measurement(s) (difference),
+        the move registers du_{q, k-1..k-L_q}, u_{k-1} (2)], c_{k+1} = Ac c_k + Bc y_k,
+        u_k = Cc c_k + Dc y_k with y = (p_im [bar], x_egr [-]) and u = (EGR, VGT) [%]. The
+        Kalman filter enters with its stationary gain; the QP's unconstrained move is -K xi_0.
+        """
+        lay = self.layout
+        scratch = RateBasedMPC.__new__(RateBasedMPC)
+        scratch.__dict__.update({k: (v.copy() if isinstance(v, np.ndarray) else v)
+                                 for k, v in self.__dict__.items()})
+        if scratch._refresh(float(speed_rpm), float(fuel_mm3)) < 0:
+            raise InputError(self.lpv.name or "LPV model", "DARE",
+                             f"a stabilisable model at {speed_rpm} rpm, {fuel_mm3} mm3")
+        theta, K = scratch._phi[:lay.n_theta].copy(), scratch._K.copy()
+        kalman = self.cfg.estimator.kind == "kalman"
+        if kalman:
+            from airpath.mpc.estimator import steady_state_gain
+
+            L_kf = steady_state_gain(theta, lay.na, self.cfg.estimator)
+        n_eta = self._n_eta
+        n_reg = sum(lay.L)
+        n_c = n_eta + n_reg + 2
+        F = np.empty((n_eta, n_eta))
+        transition(theta, lay.na, F)
+        Lmax = max(lay.L) + 1
+
+        def step(c, y):
+            eta_p, regs, u_prev = c[:n_eta], c[n_eta:n_eta + n_reg], c[n_eta + n_reg:]
+            if kalman:
+                eta = eta_p + L_kf @ (y - eta_p[:2])
+            else:   # c holds y_{k-1} (and the older differences)
+                eta = np.concatenate([y, y - eta_p[:2], eta_p[2:-2]])
+            xi = np.zeros(lay.n_xi)
+            xi[:2 * lay.na] = eta[2:]
+            hist = np.zeros((2, Lmax))
+            o = 0
+            for qq in range(2):
+                L = lay.L[qq]
+                xi[lay.i_du[qq]:lay.i_du[qq] + L] = regs[o:o + L]
+                hist[qq, 1:L + 1] = regs[o:o + L]
+                o += L
+            xi[lay.i_e:] = eta[:2]
+            du = -K @ xi
+            u = u_prev + du
+            hist[:, 0] = du
+            new_regs = np.concatenate([hist[qq, :lay.L[qq]] for qq in range(2)])
+            if kalman:
+                g = np.empty(2)
+                input_term(theta, lay.na, self._reg_q, self._reg_l, hist,
+                           np.zeros(lay.L_f + 2), g)
+                eta_n = F @ eta
+                eta_n[:2] += g
+                eta_n[2:4] += g
+            else:
+                eta_n = np.concatenate([y, eta[2:]])
+            return np.concatenate([eta_n, new_regs, u]), u
+
+        cols = [step(e, np.zeros(2)) for e in np.eye(n_c)]
+        Ac = np.column_stack([c for c, _ in cols])
+        Cc = np.column_stack([u for _, u in cols])
+        cols = [step(np.zeros(n_c), e) for e in np.eye(2)]
+        Bc = np.column_stack([c for c, _ in cols])
+        Dc = np.column_stack([u for _, u in cols])
+        return Ac, Bc, Cc, Dc
+
+
+def _xi_source(lay: RateLayout, s: int) -> int:
+    """The known value w index that xi_0[s] reads (e: x_0, r is subtracted separately)."""
+    if s < 2 * lay.na:
+        return lay.w_dx(-(s // 2), s % 2)
+    for qq in range(2):
+        if lay.i_du[qq] <= s < lay.i_du[qq] + lay.L[qq]:
+            return lay.w_du(qq, -(s - lay.i_du[qq] + 1))
+    if lay.i_df <= s < lay.i_e:
+        return lay.w_df(-(s - lay.i_df))
+    return lay.w_x0(s - lay.i_e)
 
 
 def _vec2(v, name: str) -> np.ndarray:

@@ -1,7 +1,8 @@
-"""Compiled hot-path kernels: LPV interpolation, parameter vectors, QP values and vectors.
+"""Compiled hot-path kernels: LPV interpolation, DARE gain, QP values, right-hand sides,
+the LQR warm start and the solution read-out.
 
 All arrays are float64 C-contiguous; shapes are in each docstring. The Python controller calls
-`refresh_values` only when the model or the weights change and `fill_vectors` every step.
+`refresh_values` when the model or the weights change and the others every step.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from airpath.mpc.dare import error_dare
+from airpath.mpc.dare import _solve, dare_sda
 
 
 @njit(cache=True)
@@ -40,55 +41,6 @@ def interp_model(table, speed_grid, fuel_grid, speed, fuel, out):
 
 
 @njit(cache=True)
-def model_params(A, B):
-    """phi (8,) = [A row-major, B row-major] for A (2, 2), B (2, 2)."""
-    phi = np.empty(8)
-    for i in range(2):
-        for j in range(2):
-            phi[2 * i + j] = A[i, j]
-            phi[4 + 2 * i + j] = B[i, j]
-    return phi
-
-
-@njit(cache=True)
-def _terminal_block(P, M):
-    """M (4, 4) = T' P T with T = [[-I, I], [0, I]], the terminal cost on [x_{N-1}; x_N]."""
-    # [dx_N; e_N] = T [x_{N-1}; x_N] - [0; r]
-    T = np.zeros((4, 4))
-    T[0, 0] = -1.0
-    T[1, 1] = -1.0
-    T[0, 2] = 1.0
-    T[1, 3] = 1.0
-    T[2, 2] = 1.0
-    T[3, 3] = 1.0
-    for a in range(4):
-        for b in range(4):
-            s = 0.0
-            for c in range(4):
-                for d in range(4):
-                    s += T[c, a] * P[c, d] * T[d, b]
-            M[a, b] = s
-
-
-@njit(cache=True)
-def cost_params(q_e, r, mu, P):
-    """psi (22,) = [q_e (2), r (2), mu (2), T' P T row-major (16)] for P (4, 4)."""
-    psi = np.empty(22)
-    psi[0] = q_e[0]
-    psi[1] = q_e[1]
-    psi[2] = r[0]
-    psi[3] = r[1]
-    psi[4] = mu[0]
-    psi[5] = mu[1]
-    M = np.empty((4, 4))
-    _terminal_block(P, M)
-    for a in range(4):
-        for b in range(4):
-            psi[6 + 4 * a + b] = M[a, b]
-    return psi
-
-
-@njit(cache=True)
 def affine_into(const, pos, par, coef, param, out):
     """out = const; out[pos] += coef * param[par] (the QP's value maps)."""
     for i in range(const.shape[0]):
@@ -104,93 +56,238 @@ def affine_values(const, pos, par, coef, param):
     return out
 
 
-@njit(cache=True)
-def refresh_values(table, speed_grid, fuel_grid, speed, fuel, q_e, r, mu,
-                   a_const, a_pos, a_par, a_coef, p_const, p_pos, p_par, p_coef,
-                   flat, P_inf, Ax, Px):
-    """Model at rho, terminal cost and all matrix values, written in place.
 
-    table (n_speed, n_fuel, 8) [A row-major, B (first two input columns) row-major]; flat (8,)
-    receives the interpolated [A, B], P_inf (4, 4) the DARE solution, Ax/Px the QP values.
-    Returns the DARE iteration count (-1: did not converge; nothing is written then).
+
+@njit(cache=True)
+def refresh_values(table, speed_grid, fuel_grid, speed, fuel, q_e, r, mu, prestab,
+                   xa_const, xa_pos, xa_par, xa_coef, xb_const, xb_pos, xb_par, xb_coef, i_e,
+                   a_const, a_pos, a_par, a_coef, p_const, p_pos, p_par, p_coef,
+                   phi, psi, A_xi, B_xi, P_xi, K, K0, W0, Ax, Px):
+    """Model at rho, its DARE, the gains and all matrix values, written in place.
+
+    table (n_speed, n_fuel, n_theta); phi (n_theta + 2 n_xi + 2) receives [theta, K0, s_v],
+    psi (8 + n_xi^2) [S W0 S, mu, q_d, P_d]; A_xi (n_xi, n_xi), B_xi (n_xi, 2), P_xi
+    (n_xi, n_xi), K (2, n_xi): the augmented model, DARE solution and gain (du = -K xi).
+    prestab: the QP's moves are du = -K0 xi + v with K0 = K, W0 = R + B' P B and no other
+    cost (P_d = 0, q_d = 0); otherwise K0 = 0, W0 = R and the study's stage and terminal
+    weights (q_d = q_e, P_d = P). Ax/Px the QP values (cost scale 1). Returns the DARE
+    iteration count (-1: did not converge; nothing written).
     """
-    new = np.empty(8)
-    interp_model(table, speed_grid, fuel_grid, speed, fuel, new)
-    A = new[:4].copy().reshape(2, 2)
-    B = new[4:].copy().reshape(2, 2)
-    P, it = error_dare(A, B, q_e, r)
+    n_theta = table.shape[2]
+    n = A_xi.shape[0]
+    theta = np.empty(n_theta)
+    interp_model(table, speed_grid, fuel_grid, speed, fuel, theta)
+    Af = np.empty(n * n)
+    Bf = np.empty(n * 2)
+    affine_into(xa_const, xa_pos, xa_par, xa_coef, theta, Af)
+    affine_into(xb_const, xb_pos, xb_par, xb_coef, theta, Bf)
+    A = Af.reshape(n, n)
+    B = Bf.reshape(n, 2)
+    Q = np.zeros((n, n))
+    Q[i_e, i_e] = q_e[0]
+    Q[i_e + 1, i_e + 1] = q_e[1]
+    R = np.zeros((2, 2))
+    R[0, 0] = r[0]
+    R[1, 1] = r[1]
+    P, it = dare_sda(A, B, Q, R)
     if it < 0:
         return it
-    flat[:] = new
-    for a in range(4):
-        for b in range(4):
-            P_inf[a, b] = P[a, b]
-    psi = cost_params(q_e, r, mu, P)
-    affine_into(a_const, a_pos, a_par, a_coef, flat, Ax)
+    PB = P @ B
+    Wn = R + B.T @ PB
+    Kn = _solve(Wn, PB.T @ A)
+    if not (np.isfinite(Kn).all() and Wn[0, 0] > 0 and Wn[1, 1] > 0):
+        return -1
+    A_xi[:, :] = A
+    B_xi[:, :] = B
+    P_xi[:, :] = P
+    K[:, :] = Kn
+    W0 = Wn if prestab else R
+    for k in range(n_theta):
+        phi[k] = theta[k]
+    for c in range(2):
+        for s in range(n):
+            K0[c, s] = Kn[c, s] if prestab else 0.0
+            phi[n_theta + n * c + s] = K0[c, s]
+    s0 = 1.0 / np.sqrt(W0[0, 0])
+    s1 = 1.0 / np.sqrt(W0[1, 1])
+    phi[n_theta + 2 * n] = s0
+    phi[n_theta + 2 * n + 1] = s1
+    psi[0] = 1.0
+    psi[1] = W0[0, 1] * s0 * s1
+    psi[2] = W0[1, 0] * s0 * s1
+    psi[3] = 1.0
+    psi[4] = mu[0]
+    psi[5] = mu[1]
+    psi[6] = 0.0 if prestab else q_e[0]
+    psi[7] = 0.0 if prestab else q_e[1]
+    for a in range(n):
+        for b in range(n):
+            psi[8 + n * a + b] = 0.0 if prestab else P[a, b]
+    affine_into(a_const, a_pos, a_par, a_coef, phi, Ax)
     affine_into(p_const, p_pos, p_par, p_coef, psi, Px)
     return it
 
 
 @njit(cache=True)
-def fill_vectors(flat, P_inf, q_e, r, lin, sx, su, cost, N, x_k, x_prev, r_k, u_bar,
-                 q, l, u):
-    """q (n,), and the dynamics rows 0..3 of l = u (m,), for this step; everything else kept.
-
-    Model flat (8,), P_inf (4, 4), weights q_e, r (2,), lin [1/unit of eps], scales sx, su (2,),
-    cost scale; x_k, x_prev, r_k [bar, -] and u_bar [%] (2,) in physical units.
-    """
-    A00, A01, A10, A11 = flat[0], flat[1], flat[2], flat[3]
-    B00, B01, B10, B11 = flat[4], flat[5], flat[6], flat[7]
-    dx0 = x_k[0] - x_prev[0]
-    dx1 = x_k[1] - x_prev[1]
-    # j = 0: x_1 - B u_0 = x_k + A (x_k - x_{k-1}) - B u_bar
-    b0 = x_k[0] + A00 * dx0 + A01 * dx1 - B00 * u_bar[0] - B01 * u_bar[1]
-    b1 = x_k[1] + A10 * dx0 + A11 * dx1 - B10 * u_bar[0] - B11 * u_bar[1]
-    # j = 1: x_2 - (I + A) x_1 - B (u_1 - u_0) = -A x_k
-    b2 = -(A00 * x_k[0] + A01 * x_k[1])
-    b3 = -(A10 * x_k[0] + A11 * x_k[1])
-    l[0] = b0 / sx[0]
-    l[1] = b1 / sx[1]
-    l[2] = b2 / sx[0]
-    l[3] = b3 / sx[1]
-    for i in range(4):
+def fill_rhs(phi, rows, pars, coefs, widx, w, n_eq, lin_sx, ie, q, l, u):
+    """Equality rows 0..n_eq-1 of l = u from the known values w; q: only the slack's term."""
+    for i in range(n_eq):
+        l[i] = 0.0
+    for t in range(rows.shape[0]):
+        p = pars[t]
+        f = phi[p] if p >= 0 else 1.0
+        l[rows[t]] += coefs[t] * f * w[widx[t]]
+    for i in range(n_eq):
         u[i] = l[i]
-    # q = 2 s D c with J = z' W z + 2 c' z
-    q[:] = 0.0
-    g0 = -2.0 * cost * q_e[0] * r_k[0] * sx[0]
-    g1 = -2.0 * cost * q_e[1] * r_k[1] * sx[1]
-    for j in range(N - 1):
-        q[2 * j] = g0
-        q[2 * j + 1] = g1
-    # terminal: c_xi = -T' P_inf [0; r]
-    w0 = P_inf[0, 2] * r_k[0] + P_inf[0, 3] * r_k[1]
-    w1 = P_inf[1, 2] * r_k[0] + P_inf[1, 3] * r_k[1]
-    w2 = P_inf[2, 2] * r_k[0] + P_inf[2, 3] * r_k[1]
-    w3 = P_inf[3, 2] * r_k[0] + P_inf[3, 3] * r_k[1]
-    # T' w = [-w0, -w1, w0 + w2, w1 + w3]
-    k = 2 * (N - 2)
-    q[k] += 2.0 * cost * w0 * sx[0]
-    q[k + 1] += 2.0 * cost * w1 * sx[1]
-    q[k + 2] += -2.0 * cost * (w0 + w2) * sx[0]
-    q[k + 3] += -2.0 * cost * (w1 + w3) * sx[1]
-    iu = 2 * N
-    q[iu] = -2.0 * cost * r[0] * u_bar[0] * su[0]
-    q[iu + 1] = -2.0 * cost * r[1] * u_bar[1] * su[1]
-    ie = 4 * N
-    q[ie] = cost * lin * sx[0]
-    q[ie + 1] = cost * lin * sx[1]
+    q[ie] = lin_sx[0]
+    q[ie + 1] = lin_sx[1]
 
 
 @njit(cache=True)
-def read_solution(z, N, su, sx, u_bar, u_lo, u_hi, x_lo, x_hi, tol, plan, eps):
-    """Unscale a QP solution z (4N + 2,).
+def shift_state_bounds(x_lo, x_hi, r, sx, N, r_xlo, r_xhi, l, u, big):
+    """Soft-bound rows for the tracking-error states: x_min - r <= (x - r) + eps, etc.
+
+    x_lo, x_hi (2,) scaled bounds (+-inf allowed); r (2,) physical; big: OSQP's infinity.
+    """
+    for j in range(N):
+        for i in range(2):
+            lo = x_lo[i] - r[i] / sx[i]
+            hi = x_hi[i] - r[i] / sx[i]
+            l[r_xlo + 2 * j + i] = max(lo, -big)
+            u[r_xhi + 2 * j + i] = min(hi, big)
+
+
+@njit(cache=True)
+def lqr_rollout(A_xi, B_xi, K, K0, P, q_e, r, mu, xi0, e0, u_bar, N, sx, su, u_lo, u_hi,
+                x_lo, x_hi, ix, iu, iv, ie, sv, z):
+    """The saturated LQR plan (du_j = -K xi_j, clipped to the input bounds) as a scaled z.
+
+    xi0 (n_xi,), e0 = x_0 - r and u_bar (2,) physical; u_lo, u_hi (2,) scaled input bounds,
+    x_lo, x_hi (2,) scaled bounds on x - r; sv (2,) the scales of v = du + K0 xi. Writes z (a
+    feasible point, eps the largest state-bound violation) and returns (exact, cost): exact
+    when nothing was clipped and no state bound is violated, i.e. z is the QP's solution; cost
+    the study's cost of the plan (weights q_e, r, terminal P, slack mu), an upper bound of the
+    optimum.
+    """
+    n = A_xi.shape[0]
+    xi = xi0.copy()
+    nxt = np.empty(n)
+    x_0 = e0[0]
+    x_1 = e0[1]
+    u_0 = u_bar[0]
+    u_1 = u_bar[1]
+    lo0 = u_lo[0] * su[0]
+    hi0 = u_hi[0] * su[0]
+    lo1 = u_lo[1] * su[1]
+    hi1 = u_hi[1] * su[1]
+    exact = True
+    cost = 0.0
+    v0 = 0.0
+    v1 = 0.0
+    ev0 = 0.0
+    ev1 = 0.0
+    for j in range(N):
+        k0 = 0.0
+        k1 = 0.0
+        for s in range(n):
+            k0 += K[0, s] * xi[s]
+            k1 += K[1, s] * xi[s]
+        d0 = -k0
+        d1 = -k1
+        if u_0 + d0 < lo0 or u_0 + d0 > hi0:
+            d0 = min(max(u_0 + d0, lo0), hi0) - u_0
+            exact = False
+        if u_1 + d1 < lo1 or u_1 + d1 > hi1:
+            d1 = min(max(u_1 + d1, lo1), hi1) - u_1
+            exact = False
+        v0 = d0
+        v1 = d1
+        for s in range(n):
+            v0 += K0[0, s] * xi[s]
+            v1 += K0[1, s] * xi[s]
+        ie_ = n - 2
+        cost += (q_e[0] * xi[ie_] ** 2 + q_e[1] * xi[ie_ + 1] ** 2 + r[0] * d0 * d0
+                 + r[1] * d1 * d1)
+        for a in range(n):
+            acc = B_xi[a, 0] * d0 + B_xi[a, 1] * d1
+            for s in range(n):
+                acc += A_xi[a, s] * xi[s]
+            nxt[a] = acc
+        for a in range(n):
+            xi[a] = nxt[a]
+        u_0 += d0
+        u_1 += d1
+        x_0 += xi[0]
+        x_1 += xi[1]
+        zx0 = x_0 / sx[0]
+        zx1 = x_1 / sx[1]
+        z[iu + 2 * j] = u_0 / su[0]
+        z[iu + 2 * j + 1] = u_1 / su[1]
+        z[ix + 2 * j] = zx0
+        z[ix + 2 * j + 1] = zx1
+        z[iv + 2 * j] = v0 / sv[0]
+        z[iv + 2 * j + 1] = v1 / sv[1]
+        ev0 = max(ev0, x_lo[0] - zx0, zx0 - x_hi[0])
+        ev1 = max(ev1, x_lo[1] - zx1, zx1 - x_hi[1])
+    if ev0 > 0.0 or ev1 > 0.0:
+        exact = False
+    z[ie] = ev0
+    z[ie + 1] = ev1
+    cost += mu[0] * (ev0 * sx[0]) ** 2 + mu[1] * (ev1 * sx[1]) ** 2
+    for a in range(n):
+        for b in range(n):
+            cost += xi[a] * P[a, b] * xi[b]
+    return exact, cost
+
+
+@njit(cache=True)
+def exact_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, ix, iu, iv, ie, r_dyn,
+                r_def, y):
+    """Duals y (m,) that make z the KKT point, for a z at the unconstrained optimum.
+
+    With no inequality active, P z + q + A_eq' y_eq = 0; A_eq restricted to the columns of
+    x - r and v is triangular (each v only in its own definition row, each x_{j+1} with a
+    unit coefficient in its own model row and otherwise in later rows), so y_eq follows by
+    substitution: first the definition rows, then the model rows from the last stage back.
+    Px upper triangle (CSC); every other dual is 0.
+    """
+    n = z.shape[0]
+    g = -q.copy()
+    for c in range(n):              # g = -(P z + q) with P symmetric from its upper triangle
+        for t in range(P_indptr[c], P_indptr[c + 1]):
+            rr = P_indices[t]
+            g[rr] -= Px[t] * z[c]
+            if rr != c:
+                g[c] -= Px[t] * z[rr]
+    for k in range(y.shape[0]):
+        y[k] = 0.0
+    for c in range(iv, ie):         # v_j: only its definition row
+        t = A_indptr[c]
+        y[A_indices[t]] = g[c] / Ax[t]
+    for c in range(iu - 1, ix - 1, -1):   # x_{j+1}, last stage first
+        diag = r_dyn + (c - ix)
+        acc = g[c]
+        dv = 0.0
+        for t in range(A_indptr[c], A_indptr[c + 1]):
+            rr = A_indices[t]
+            if rr == diag:
+                dv = Ax[t]
+            elif rr < r_def + (ie - iv):
+                acc -= Ax[t] * y[rr]
+        y[diag] = acc / dv
+    for c in range(ie, n):          # eps: its own row eps >= 0 (the soft-bound rows are inactive)
+        last = A_indptr[c + 1] - 1
+        y[A_indices[last]] = g[c] / Ax[last]
+
+
+@njit(cache=True)
+def read_solution(z, N, iu, ie, su, sx, u_bar, u_lo, u_hi, x_lo, x_hi, tol, plan, eps):
+    """Unscale a QP solution z.
 
     Writes plan (N, 2) = du_j [%] (du_0 relative to u_bar (2,)) and eps (2,) [bar, -] >= 0.
     u_lo, u_hi, x_lo, x_hi (2,) are the scaled bounds and tol the activity tolerance (scaled).
     Returns (finite, active input rows, active state rows) over the horizon.
     """
-    iu = 2 * N
-    ie = 4 * N
     finite = True
     e0 = max(z[ie], 0.0)
     e1 = max(z[ie + 1], 0.0)
@@ -222,4 +319,3 @@ def read_solution(z, N, su, sx, u_bar, u_lo, u_hi, x_lo, x_hi, tol, plan, eps):
     if not (np.isfinite(e0) and np.isfinite(e1)):
         finite = False
     return finite, n_u, n_x
-

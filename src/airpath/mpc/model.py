@@ -21,9 +21,6 @@ import scipy.linalg
 
 NX = 2
 NU = 2
-# The LPV structure the QP is written for (airpath.structure): the study's first order. The
-# delayed structure's models are identified and validated, not yet controlled with.
-MODEL_STRUCTURE = "first_order"
 
 
 def augmented_model(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
