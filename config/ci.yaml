@@ -78,6 +78,7 @@ tuning:
       kp_egr: [1.0, 4.5]         # % EGR per unit EGR rate
       ki_egr: [1.0, 5.0]         # % EGR per unit EGR rate and s
   example_point: {speed_rpm: 1000, fuel_mm3: 40, model: A}
+  certificate: {slowest_mode_s: 100.0}
 
 closed_loop:
   window_s: [0, 60]

@@ -165,6 +165,11 @@ tuning:                        # the study's Section IV, automated
       kp_egr: [1.0, 4.5]         # % EGR per unit EGR rate
       ki_egr: [1.0, 5.0]         # % EGR per unit EGR rate and s
   example_point: {speed_rpm: 1000, fuel_mm3: 40, model: A}   # the study's Fig. 8
+  certificate:                 # weights whose unconstrained loop around the plant's own
+    slowest_mode_s: 100.0      # linearization has a mode slower than this (spectral radius
+                               # >= exp(-dt/100 s) = 0.9998, or unstable) are rejected; the
+                               # plant's own slowest mode (exhaust wall) is 24-39 s
+                               # (docs/mpc-stability-certificate.md)
 
 closed_loop:                   # the study's Section V
   window_s: [0, 600]           # the first 600 s of each cycle

@@ -94,14 +94,63 @@ def step_response_metrics(df: pd.DataFrame, desired: dict[str, DesiredResponse],
                                        min_step=min_step.get(o)) for o in OUTPUT_NAMES}
 
 
+class UnstableLoop(RuntimeError):
+    """The stability certificate rejected a weight set (the search penalises it)."""
+
+
+def plant_linearizations(params: EngineParams, maps: OperatingMaps, points, dt_s: float,
+                         substeps: int) -> list:
+    """The Case II plant's own discrete-time linearization (airpath.engine.linearize) at the
+    feed-forward equilibrium of each point ((speed [rpm], fuel [mm^3]) pairs or
+    OperatingPoints)."""
+    from airpath.engine.linearize import discrete_linearization
+    from airpath.engine.simulate import Plant
+
+    plant = Plant(params, transient=True, dt_s=dt_s, substeps=substeps)
+    out = []
+    for pt in points:
+        s, f = (pt.speed_rpm, pt.fuel_mm3) if hasattr(pt, "speed_rpm") else pt
+        look = maps.lookup(s, f)
+        ue, uv = float(look["u_egr_pct"]), float(look["u_vgt_pct"])
+        x_ss = equilibrium(params, s, f, ue, uv).x
+        out.append(discrete_linearization(plant, x_ss, s, f, ue, uv))
+    return out
+
+
+def closed_loop_radius(controller: Controller, linearizations) -> float:
+    """The largest spectral radius of the MPC's unconstrained feedback (estimator included,
+    `RateBasedMPC.linear_feedback`) closed around each plant linearization; NaN for a
+    controller without an MPC."""
+    from airpath.control.certificate import closed_loop_spectral_radius
+
+    mpc = getattr(controller, "mpc", None)
+    if mpc is None or not linearizations:
+        return float("nan")
+    return max(closed_loop_spectral_radius(lin.F, lin.G, lin.C,
+                                           *mpc.linear_feedback(lin.speed_rpm, lin.fuel_mm3))
+               for lin in linearizations)
+
+
+def stability_margin(slowest_mode_s: float, dt_s: float) -> float:
+    """The spectral radius a loop must stay below: a mode of time constant slowest_mode_s."""
+    return float(np.exp(-dt_s / slowest_mode_s))
+
+
 def make_evaluate(params: EngineParams, cases: list[StepCase],
                   make_controller: Callable[[dict[str, float]], Controller],
                   desired: dict[str, DesiredResponse], dt_s: float, substeps: int,
-                  min_step: dict[str, float] | None = None):
+                  min_step: dict[str, float] | None = None, linearizations=(),
+                  radius_margin: float = 1.0):
     """evaluate(weights) for airpath.tuning.tune_weights: one closed-loop run per case; returns
-    [{output: {case: StepMetrics}} per point], the layout the search expects."""
+    [{output: {case: StepMetrics}} per point], the layout the search expects. With plant
+    linearizations, weights whose certified radius is >= radius_margin raise UnstableLoop
+    before any simulation (the search penalises them)."""
 
     def evaluate(weights: dict[str, float]):
+        if linearizations:
+            rho = closed_loop_radius(make_controller(weights), linearizations)
+            if not rho < radius_margin:
+                raise UnstableLoop(f"closed-loop spectral radius {rho:.5f} >= {radius_margin}")
         per_point: dict[tuple, dict] = {}
         for c in cases:
             df = run_closed_loop(params, c.traj, make_controller(weights), dt_s, substeps,
@@ -179,10 +228,13 @@ def desired_responses(desired_cfg: dict, dt_s: float) -> dict[str, DesiredRespon
 def tune_region(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],
                 make_controller: Callable[[dict[str, float]], Controller], tuning_cfg: dict,
                 start_log10: dict[str, float], bounds_log10: dict[str, tuple[float, float]],
-                dt_s: float, substeps: int, log=None, label: str = "") -> TuningResult:
+                dt_s: float, substeps: int, log=None, label: str = "",
+                certify: bool = False) -> TuningResult:
     """The study's calibration at one region's representative points, automated: fuel steps up
     and down, metrics against G(z), the specification of ``tuning_cfg['spec']``, and the search
-    of airpath.tuning.tune_weights over the parameters named in ``start_log10``."""
+    of airpath.tuning.tune_weights over the parameters named in ``start_log10``. certify: reject
+    weights whose loop around the plant's linearization at the points has a spectral radius at
+    or above ``stability_margin(tuning_cfg['certificate']['slowest_mode_s'])``."""
     from airpath.tuning import TuningSpec, tune_weights
 
     desired = desired_responses(tuning_cfg["desired"], dt_s)
@@ -191,8 +243,13 @@ def tune_region(params: EngineParams, maps: OperatingMaps, points: list[Operatin
     exp = StepExperiment(tuning_cfg["fuel_step_mm3"], tuning_cfg["t_before_s"],
                          tuning_cfg["t_after_s"])
     cases = step_cases(params, maps, points, exp, dt_s)
+    lins, margin = (), 1.0
+    if certify:
+        lins = plant_linearizations(params, maps, points, dt_s, substeps)
+        margin = stability_margin(tuning_cfg["certificate"]["slowest_mode_s"], dt_s)
     evaluate = make_evaluate(params, cases, make_controller, desired, dt_s, substeps,
-                             min_step=tuning_cfg.get("min_step"))
+                             min_step=tuning_cfg.get("min_step"), linearizations=lins,
+                             radius_margin=margin)
     search = tuning_cfg["search"]
     names = search_order(start_log10)
     return tune_weights(evaluate, spec, start_log10, {k: tuple(v) for k, v in bounds_log10.items()},

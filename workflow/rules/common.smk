@@ -135,4 +135,5 @@ def tuning_params(family):
         tun["search"] = {k: v for k, v in tun["search"].items()
                          if k not in ("start_log10", "bounds_log10")}
         tun["pi"] = config["tuning"]["pi"]
+        tun.pop("certificate", None)
     return canonical(tun)

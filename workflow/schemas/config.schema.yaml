@@ -237,7 +237,7 @@ properties:
     type: object
     additionalProperties: false
     required: [desired, spec, regions, points_per_region, x_egr_scale, fuel_step_mm3, min_step,
-               t_before_s, t_after_s, search, pi, example_point]
+               t_before_s, t_after_s, search, pi, example_point, certificate]
     properties:
       desired:
         type: object
@@ -334,6 +334,12 @@ properties:
           speed_rpm: {$ref: "#/definitions/positive"}
           fuel_mm3: {$ref: "#/definitions/positive"}
           model: {enum: [A, B, C]}
+      certificate:
+        type: object
+        additionalProperties: false
+        required: [slowest_mode_s]
+        properties:
+          slowest_mode_s: {$ref: "#/definitions/positive"}
   closed_loop:
     type: object
     additionalProperties: false

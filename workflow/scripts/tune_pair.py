@@ -1,9 +1,19 @@
 """Rule tune_pair / tune_pi: automatic tuning of one controller family in one region."""
 
 import numba
+import numpy as np
 import pandas as pd
 
-from airpath.calibration import empty_region_row, mpc_weights, result_row, search_order, tune_region
+from airpath.calibration import (
+    closed_loop_radius,
+    empty_region_row,
+    mpc_weights,
+    plant_linearizations,
+    result_row,
+    search_order,
+    stability_margin,
+    tune_region,
+)
 from airpath.control.factory import region_table
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.control.pi import GainScheduledPI, PIGains
@@ -24,8 +34,8 @@ def main(log, smk):
     dt = num["dt_control_s"]
     params = params_from_config(smk.params.engine)
     maps = OperatingMaps(read_parquet(smk.input.steady_state), source=smk.input.steady_state)
-    points = representative_points(region_table(read_parquet(smk.input.regions)), region,
-                                   tun["points_per_region"])
+    table = region_table(read_parquet(smk.input.regions))
+    points = representative_points(table, region, tun["points_per_region"])
     if family == "pi":
         start, bounds = tun["pi"]["start_log10"], tun["pi"]["bounds_log10"]
         mpc = smk.params.mpc
@@ -53,10 +63,19 @@ def main(log, smk):
     log.info("%s, region %d, points %s", family, region,
              [(p.speed_rpm, p.fuel_mm3) for p in points])
     result = tune_region(params, maps, points, make_controller, tun, dict(start), dict(bounds),
-                         dt, num["substeps"], log=log, label=f"{family} region {region}")
+                         dt, num["substeps"], log=log, label=f"{family} region {region}",
+                         certify=family != "pi")
     row = result_row(model, region, result, points)
     if family != "pi":
         row["q_x_egr"] = mpc_weights(result.weights, tun["x_egr_scale"]).q_x_egr
+        # The certificate of the weights found, over every grid point of the region.
+        nodes = [(s, f) for s, f, r in zip(table.speed_grid_rpm.repeat(table.fuel_grid_mm3.size),
+                                           np.tile(table.fuel_grid_mm3, table.speed_grid_rpm.size),
+                                           table.regions.ravel(), strict=True) if r == region]
+        lins = plant_linearizations(params, maps, nodes, dt, num["substeps"])
+        row["closed_loop_spectral_radius_max"] = closed_loop_radius(
+            make_controller(result.weights), lins)
+        row["stability_margin"] = stability_margin(tun["certificate"]["slowest_mode_s"], dt)
     log.info("result: %s", row)
     write_parquet(pd.DataFrame([row]), smk.output[0])
 
