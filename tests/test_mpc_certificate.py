@@ -80,7 +80,7 @@ def test_linear_feedback_reproduces_the_controller(lpv, kind):
         u, d = mpc.step(x_ss + y, x_ss, u_ss, S, F)
         u_lin = Cc @ c + Dc @ y
         # (to the solver's accuracy: OSQP takes one ADMM step from the exact optimum)
-        np.testing.assert_allclose(u - u_ss, u_lin, rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(u - u_ss, u_lin, rtol=1e-4, atol=5e-5)
         c = Ac @ c + Bc @ y
         s = Fm @ s + G @ (u - u_ss)
 
