@@ -3,7 +3,7 @@
 
 
 wildcard_constraints:
-    controller="mpc_A|mpc_B|mpc_C|ff_only|pi",
+    controller="mpc_A|mpc_B|mpc_C|mpc_C_fuel_off|ff_only|pi",
 
 
 rule closed_loop:

@@ -90,12 +90,15 @@ def canonical(value):
     return value
 
 CONTROLLERS = config["closed_loop"]["controllers"]
+# The Monte Carlo runs the study's controllers; the variant without Model C's fuel term only
+# the cycles (it answers one question: what the fuel term does).
+ROBUSTNESS_CONTROLLERS = [c for c in CONTROLLERS if not c.endswith("_fuel_off")]
 
 
 def controller_inputs(wc):
     """The artefacts a controller is built from (none for feed-forward only)."""
     if wc.controller.startswith("mpc_"):
-        return {"lpv": res(f"lpv/model_{wc.controller[-1]}.parquet"),
+        return {"lpv": res(f"lpv/model_{wc.controller[4]}.parquet"),
                 "weights": res("tuning/weights.parquet"),
                 "regions": res("tuning/regions.parquet")}
     if wc.controller == "pi":
@@ -108,9 +111,9 @@ def all_controller_inputs(wc):
     """The artefacts of every configured controller (for jobs that run them all): lpv_A ...,
     weights, regions, pi_gains."""
     out = {"regions": res("tuning/regions.parquet")}
-    for name in CONTROLLERS:
+    for name in ROBUSTNESS_CONTROLLERS:
         if name.startswith("mpc_"):
-            out[f"lpv_{name[-1]}"] = res(f"lpv/model_{name[-1]}.parquet")
+            out[f"lpv_{name[4]}"] = res(f"lpv/model_{name[4]}.parquet")
             out["weights"] = res("tuning/weights.parquet")
         elif name == "pi":
             out["pi_gains"] = res("tuning/pi_gains.parquet")
@@ -120,6 +123,8 @@ def all_controller_inputs(wc):
 def controller_params(wc):
     """The config a controller is built from: MPC settings for the MPCs, the input bounds for the
     PI, nothing for feed-forward only (so an MPC change does not rerun the others)."""
+    if wc.controller.endswith("_fuel_off"):
+        return canonical({**config["mpc"], "fuel_disturbance": False})
     if wc.controller.startswith("mpc_"):
         return canonical(config["mpc"])
     if wc.controller == "pi":

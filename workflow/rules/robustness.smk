@@ -20,7 +20,7 @@ rule robustness_sample:
         numerics=canonical(config["numerics"]),
         mpc=canonical(config["mpc"]),
         robustness=canonical(ROBUST),
-        controllers=canonical(CONTROLLERS),
+        controllers=canonical(ROBUSTNESS_CONTROLLERS),
         window_s=lambda wc: canonical(ROBUST.get("window_s", config["closed_loop"]["window_s"])),
     resources:
         mem_mb=1500,

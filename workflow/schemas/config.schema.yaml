@@ -354,7 +354,7 @@ properties:
         type: array
         minItems: 1
         uniqueItems: true
-        items: {enum: [mpc_A, mpc_B, mpc_C, ff_only, pi]}
+        items: {enum: [mpc_A, mpc_B, mpc_C, mpc_C_fuel_off, ff_only, pi]}
       tip_in_out:
         type: object
         additionalProperties: false

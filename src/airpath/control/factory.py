@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 
@@ -12,7 +14,7 @@ from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.tuning.regions import RegionTable
 
-CONTROLLERS = ("mpc_A", "mpc_B", "mpc_C", "ff_only", "pi")
+CONTROLLERS = ("mpc_A", "mpc_B", "mpc_C", "mpc_C_fuel_off", "ff_only", "pi")
 
 
 def region_table(regions: pd.DataFrame) -> RegionTable:
@@ -34,7 +36,11 @@ def build_controller(name: str, *, lpv: LPVModel | None = None, weights: pd.Data
     if name.startswith("mpc_"):
         if lpv is None or weights is None or regions is None or mpc_cfg is None:
             raise InputError(name, "inputs", "an LPV model, tuned weights, regions, MPC config")
-        return RegionScheduledMPC(name, lpv, mpc_cfg, weights_by_region(weights, name[-1]),
+        if name not in CONTROLLERS:
+            raise InputError("closed loop", "controller", f"one of {CONTROLLERS}", name)
+        if name.endswith("_fuel_off"):   # Model C without its measured fuel term
+            mpc_cfg = replace(mpc_cfg, fuel_disturbance=False)
+        return RegionScheduledMPC(name, lpv, mpc_cfg, weights_by_region(weights, name[4]),
                                   regions)
     if name == "pi":
         from airpath.control.pi import GainScheduledPI

@@ -35,6 +35,9 @@ from airpath.mpc.qp import SparseQPStructure, default_scaling
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 _RESCALE_LOG = math.log(4.0)   # re-scale the cost when it is off by more than this factor
+# The smallest cost the scaling follows (the study's J: e.g. q 1/bar^2 on 1 mbar over N): a
+# smaller plan cost would only inflate P (ill-conditioned polishing, no better duals).
+_COST_FLOOR = 1e-6
 _SOLVED_INACCURATE = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 
 
@@ -436,7 +439,7 @@ class RateBasedMPC:
             # distance to the target (docs/mpc-prestabilised-qp.md).
             c_new = self._cost_scale
             if not exact and math.isfinite(cost):
-                c_new = 1.0 / max(cost, 1e-12)
+                c_new = 1.0 / max(cost, _COST_FLOOR)
             if refreshed or abs(math.log(c_new / self._cost_scale)) > _RESCALE_LOG:
                 self._cost_scale = c_new
                 affine_into(*q.P_map, self._psi * c_new, self._Px)

@@ -7,7 +7,8 @@ import pandas as pd
 
 from airpath.report.style import COLORS, figure, save
 
-LABELS = {"mpc_A": "MPC-A", "mpc_B": "MPC-B", "mpc_C": "MPC-C", "ff_only": "FF only",
+LABELS = {"mpc_A": "MPC-A", "mpc_B": "MPC-B", "mpc_C": "MPC-C",
+          "mpc_C_fuel_off": "MPC-C (no fuel term)", "ff_only": "FF only",
           "pi": "PI (production-style)"}
 
 

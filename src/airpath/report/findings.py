@@ -65,6 +65,8 @@ class Finding:
 
 def controller_label(name: str) -> str:
     """'mpc_A' -> 'MPC-A', 'ff_only' -> 'FF only', 'pi' -> 'PI'."""
+    if name.endswith("_fuel_off"):
+        return f"MPC-{name[4]} (no fuel term)"
     if name.startswith("mpc_"):
         return f"MPC-{name[4:]}"
     return {"ff_only": "FF only", "pi": "PI"}.get(name, name)
@@ -476,12 +478,43 @@ def closed_loop_findings(tables: Mapping[str, pd.DataFrame | None],
         failing = [o for o, v in ch.items() if not v >= much_worse_pct]
         out.append(Finding("7", c, study, value, ok, k7,
                            "" if ok else f"not met for {', '.join(failing)}"))
+    for cycle in sorted(tables):
+        out.append(_fuel_term(cycle, tables[cycle]))
     # computational evidence and PI baseline: this run's cycles only
     for cycle in sorted(tables):
         out.extend(_computation(cycle, tables[cycle], period_ms))
     for cycle in sorted(tables):
         out.append(_pi_baseline(cycle, tables[cycle]))
     return out
+
+
+FUEL_TERM_NOTE = (
+    "In the study's LPV form the models act on deviations from the steady state at the "
+    "current rho = (speed, fuel): scheduled on the fuel it measures, u_fuel - u_ss,fuel(rho) "
+    "is 0 at every step, so Model C's fuel column never enters the prediction and MPC-C "
+    "differs from MPC-B only by its identification data. Here the measured fuel change "
+    "df_k = fuel_k - fuel_{k-1} enters the rate-based prediction at the first step (and is "
+    "held afterwards: df_j = 0 for j >= 1).")
+
+
+def _fuel_term(cycle: str, table: pd.DataFrame | None) -> Finding:
+    """Finding F: Model C with the measured fuel change against Model C without it."""
+    claim = f"Model C's fuel term (measured fuel change) improves MPC-C [{cycle.upper()}]"
+    study = "not in the study (its LPV form leaves the fuel column inert)"
+    crit = "MPC-C's mean |e_p_im| and mean |e_x_egr| below MPC-C (no fuel term)'s"
+    if table is None:
+        return _not_tested("F", claim, study, f"the closed-loop table for {cycle} is missing",
+                           crit)
+    names = set(table.controller.astype(str))
+    if not {"mpc_C", "mpc_C_fuel_off"} <= names:
+        return _not_tested("F", claim, study, "MPC-C with and without the fuel term not both "
+                           "in the closed-loop table", crit)
+    ch = {o: _changes(table, "controller", "mpc_C_fuel_off", ["mpc_C"], o)["mpc_C"]
+          for o in ("p_im", "x_egr")}
+    ok = all(v < 0 for v in ch.values())
+    value = (f"MPC-C vs MPC-C (no fuel term): p_im {_pct(ch['p_im'])}, "
+             f"x_egr {_pct(ch['x_egr'])}")
+    return Finding("F", claim, study, value, ok, crit, FUEL_TERM_NOTE)
 
 
 def _computation(cycle: str, table: pd.DataFrame | None, period_ms: float) -> list[Finding]:
