@@ -13,8 +13,8 @@ DPI = 300
 COLORS = {
     "plant": "black", "case_I": "tab:blue", "case_II": "tab:red", "A": "tab:blue",
     "B": "tab:orange", "C": "tab:green", "mpc_A": "tab:blue", "mpc_B": "tab:orange",
-    "mpc_C": "tab:green", "mpc_C_fuel_off": "tab:olive", "ff_only": "tab:gray", "pi": "tab:purple", "target": "black",
-    "desired": "tab:olive",
+    "mpc_C": "tab:green", "mpc_C_fuel_off": "tab:cyan", "ff_only": "tab:gray",
+    "pi": "tab:purple", "target": "black", "desired": "tab:olive",
 }
 
 RC = {
