@@ -34,8 +34,10 @@ NO_UNIT_NEEDED = re.compile(r"^(q|r)_|^k[pi]_")
 # Tuning tables: a step-response metric is NaN when that step was not scored and inf when the
 # response never reached 90 %; `points` is empty for a region without a grid point (an empty
 # CSV cell reads as NaN); everything else in them must be finite.
+# (a region without grid points has no metric and nothing to certify)
 TUNING_METRIC = re.compile(r"^(t90|overshoot|sse)_|^(objective|tracking_error|violation|"
-                           r"start_objective|start_spec_met|points)$")
+                           r"start_objective|start_spec_met|points|"
+                           r"closed_loop_spectral_radius_max)$")
 TUNING_TABLE = re.compile(r"^tuning/(pairs/|pi/|weights\.parquet|pi_gains\.parquet)|"
                           r"^tables/tuning_")
 # Identification tables: the refined estimate's score is not computed (NaN) where the
@@ -703,6 +705,13 @@ def test_tuning_weights(study):
         pair = study.parquet(f"tuning/pairs/{row.model}_{int(row.region)}.parquet").iloc[0]
         assert np.allclose(row[WEIGHTS].to_numpy(float), pair[WEIGHTS].to_numpy(float)), (
             f"{where}: {row.model}/{int(row.region)} differs from its pair file")
+    # The stability certificate of every tuned region (docs/mpc-stability-certificate.md).
+    check_columns(df, ["closed_loop_spectral_radius_max", "stability_margin"], where)
+    tuned = df[df.points != "none"]
+    rho = tuned.closed_loop_spectral_radius_max.to_numpy(float)
+    assert np.all(np.isfinite(rho)) and np.all(rho < 1.0), (
+        f"{where}: closed_loop_spectral_radius_max >= 1 or missing: "
+        f"{tuned[['model', 'region', 'closed_loop_spectral_radius_max']].to_dict('records')}")
 
 
 def pi_in_dag(dag) -> bool:

@@ -58,6 +58,8 @@ def main(log, smk):
         row = empty_region_row(model, region, {k: 10.0 ** start[k] for k in search_order(start)})
         if family != "pi":
             row["q_x_egr"] = mpc_weights(row, tun["x_egr_scale"]).q_x_egr
+            row["closed_loop_spectral_radius_max"] = np.nan   # no grid point to certify
+            row["stability_margin"] = stability_margin(tun["certificate"]["slowest_mode_s"], dt)
         write_parquet(pd.DataFrame([row]), smk.output[0])
         return
     log.info("%s, region %d, points %s", family, region,

@@ -1,21 +1,21 @@
-"""Sparse QP of the study's "modified MPC", pre-stabilised by its own DARE gain.
+"""Sparse QP of the study's "modified MPC" for any model structure (`layout.RateLayout`).
 
-The study's problem, for any model structure (`layout.RateLayout`): minimise
+The study's problem: minimise
 
     J = sum_{j<N} (xi_j' Q_xi xi_j + du_j' R du_j) + xi_N' P xi_N + eps' diag(mu) eps
         + lin sum(eps)
 
 over the moves du_j subject to the rate-based model, hard input bounds u_min <= u_j <= u_max
 and soft state bounds x_min - eps <= x_j <= x_max + eps, eps >= 0, with P the DARE solution
-for (A_xi, B_xi, Q_xi, R) and K its gain. Writing each move as du_j = -K xi_j + v_j, the cost
-is exactly xi_0' P xi_0 + sum_j v_j' W v_j + (slack terms), W = R + B_xi' P B_xi (completing
-the square with the DARE), so the QP below has the study's minimiser but a block-diagonal,
-unit-scaled Hessian whatever the weights: the unconstrained optimum is v = 0, and ADMM's
-iterations go to the constraints only (docs/mpc-prestabilised-qp.md has the measurements).
+for (A_xi, B_xi, Q_xi, R) and K its gain. The moves are written du_j = -K0 xi_j + v_j: with
+K0 = 0 (default) v is the move and the cost the study's, term by term; with K0 = K
+(``prestabilise``) the cost is exactly xi_0' P xi_0 + sum_j v_j' W v_j, W = R + B' P B
+(completing the square with the DARE), block-diagonal in v. Same minimiser either way.
 
 Decision vector (scaled): z = [x_1 - r..x_N - r (2N, by sx), u_0..u_{N-1} (2N, by su),
-v_0..v_{N-1} (2N, by s_v = 1/sqrt(diag W)), eps (2, by sx)]. Rows: 2N model rows, 2N rows
-v_j = du_j + K xi_j, 2N input boxes, 2N lower and 2N upper soft state bounds, 2 for eps >= 0.
+v_0..v_{N-1} (2N, by s_v = 1/sqrt(diag W0)), eps (2, by sx)]. Rows: 2N model rows (scaled
+300 times tighter than the states' ranges, docs/mpc-qp-conditioning.md), 2N rows
+v_j = du_j + K0 xi_j, 2N input boxes, 2N lower and 2N upper soft state bounds, 2 for eps >= 0.
 Every matrix value is affine in a short parameter vector (phi = [theta, K0, s_v] for the
 constraints, psi = [S W0 S, mu, q_d, P_d] for the cost) and every equality right-hand side is
 bilinear in phi and the known values w (`layout.RateLayout`), so a step updates values only.
