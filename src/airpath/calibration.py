@@ -229,12 +229,13 @@ def tune_region(params: EngineParams, maps: OperatingMaps, points: list[Operatin
                 make_controller: Callable[[dict[str, float]], Controller], tuning_cfg: dict,
                 start_log10: dict[str, float], bounds_log10: dict[str, tuple[float, float]],
                 dt_s: float, substeps: int, log=None, label: str = "",
-                certify: bool = False) -> TuningResult:
+                linearizations=()) -> TuningResult:
     """The study's calibration at one region's representative points, automated: fuel steps up
     and down, metrics against G(z), the specification of ``tuning_cfg['spec']``, and the search
-    of airpath.tuning.tune_weights over the parameters named in ``start_log10``. certify: reject
-    weights whose loop around the plant's linearization at the points has a spectral radius at
-    or above ``stability_margin(tuning_cfg['certificate']['slowest_mode_s'])``."""
+    of airpath.tuning.tune_weights over the parameters named in ``start_log10``. With plant
+    linearizations (`plant_linearizations`, e.g. at every grid point of the region), weights
+    whose loop around any of them has a spectral radius at or above
+    ``stability_margin(tuning_cfg['certificate']['slowest_mode_s'])`` are rejected."""
     from airpath.tuning import TuningSpec, tune_weights
 
     desired = desired_responses(tuning_cfg["desired"], dt_s)
@@ -243,12 +244,11 @@ def tune_region(params: EngineParams, maps: OperatingMaps, points: list[Operatin
     exp = StepExperiment(tuning_cfg["fuel_step_mm3"], tuning_cfg["t_before_s"],
                          tuning_cfg["t_after_s"])
     cases = step_cases(params, maps, points, exp, dt_s)
-    lins, margin = (), 1.0
-    if certify:
-        lins = plant_linearizations(params, maps, points, dt_s, substeps)
+    margin = 1.0
+    if linearizations:
         margin = stability_margin(tuning_cfg["certificate"]["slowest_mode_s"], dt_s)
     evaluate = make_evaluate(params, cases, make_controller, desired, dt_s, substeps,
-                             min_step=tuning_cfg.get("min_step"), linearizations=lins,
+                             min_step=tuning_cfg.get("min_step"), linearizations=linearizations,
                              radius_margin=margin)
     search = tuning_cfg["search"]
     names = search_order(start_log10)

@@ -64,17 +64,20 @@ def main(log, smk):
         return
     log.info("%s, region %d, points %s", family, region,
              [(p.speed_rpm, p.fuel_mm3) for p in points])
-    result = tune_region(params, maps, points, make_controller, tun, dict(start), dict(bounds),
-                         dt, num["substeps"], log=log, label=f"{family} region {region}",
-                         certify=family != "pi")
-    row = result_row(model, region, result, points)
-    if family != "pi":
-        row["q_x_egr"] = mpc_weights(result.weights, tun["x_egr_scale"]).q_x_egr
-        # The certificate of the weights found, over every grid point of the region.
+    lins = ()
+    if family != "pi":   # the certificate is checked at every grid point of the region
         nodes = [(s, f) for s, f, r in zip(table.speed_grid_rpm.repeat(table.fuel_grid_mm3.size),
                                            np.tile(table.fuel_grid_mm3, table.speed_grid_rpm.size),
                                            table.regions.ravel(), strict=True) if r == region]
         lins = plant_linearizations(params, maps, nodes, dt, num["substeps"])
+        log.info("certificate at %d grid points (margin %.6f)", len(lins),
+                 stability_margin(tun["certificate"]["slowest_mode_s"], dt))
+    result = tune_region(params, maps, points, make_controller, tun, dict(start), dict(bounds),
+                         dt, num["substeps"], log=log, label=f"{family} region {region}",
+                         linearizations=lins)
+    row = result_row(model, region, result, points)
+    if family != "pi":
+        row["q_x_egr"] = mpc_weights(result.weights, tun["x_egr_scale"]).q_x_egr
         row["closed_loop_spectral_radius_max"] = closed_loop_radius(
             make_controller(result.weights), lins)
         row["stability_margin"] = stability_margin(tun["certificate"]["slowest_mode_s"], dt)

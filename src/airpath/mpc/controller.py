@@ -200,7 +200,16 @@ class RateBasedMPC:
         self.lqr_exact = 0
         self._z_prev = None
         self._plan = np.zeros((self.N, 2))
+        self._warm_up(mid)
         self._ready = False
+
+    def _warm_up(self, rho):
+        """One step at a steady state, so that the compiled kernels are loaded before a run's
+        first step (which would otherwise take 30-50 ms, over the control period)."""
+        th = self.lpv.at(*rho)
+        x0, u0 = th.x_ss, th.u_ss[:2]
+        self.reset(x0, u0, u0)
+        self.step(x0, x0, u0, *rho)
 
     # -- state ------------------------------------------------------------------------------
     def _set_weights(self, w: MPCWeights):
@@ -236,6 +245,7 @@ class RateBasedMPC:
         self.steps = 0
         self.refreshes = 0
         self.lqr_exact = 0
+        self._cost_scale = 1.0
         self._ready = True
 
     def update_osqp_settings(self, **settings):
