@@ -1,24 +1,51 @@
 """Benchmark of the rate-based LPV MPC step (airpath.mpc.RateBasedMPC).
 
-    python benchmarks/mpc_step.py [--lpv PATH.parquet] [--steps 3000] [--refresh-tol 0.1]
+    python benchmarks/mpc_step.py [--lpv PATH.parquet] [--steps 3000] [--sweep-weights 200]
+                                  [--sweep-steps 40] [--refresh-tol 0.1] [--exact-check 300]
+                                  [--noise] [--seed 0] [--only-main] [--osqp KEY=VALUE ...]
 
-Closed loop over a simulated trajectory: rho = (speed, fuel) ramps and steps across the grid,
-set-points step around the model's steady state, a linear LPV plant whose gains differ from the
-model (B 20 % larger, A diagonal 2 % slower) and a steady-state-inverse feed-forward. The timed
-step is the whole controller step (LPV interpolation, terminal DARE, QP update and solve).
+The controller is configured as the study runs it: MPCConfig.from_dict(config.yaml's `mpc`
+section) (structure `delayed`, Kalman estimate, Model C's fuel as a measured disturbance, the
+real-time OSQP defaults), the LPV table read with that structure. Without --lpv a synthetic
+11 x 9 first-order table is used (airpath.mpc.synthetic).
 
-In the same run, the very same QPs are solved by
-- the baseline "osqp_setup_each_step": the same scaled QP and settings, but the model by
-  LPVModel.at, the DARE by scipy, the matrices assembled as scipy CSC and a new OSQP problem set
-  up and solved cold each step (replayed after the closed loop, or with --interleave right after
-  each controller step);
-- a naive build in physical units (scipy.sparse blocks, OSQP's own scaling and default
-  settings, new setup each step), on the first --naive-steps steps;
-- a condensed formulation (decision variables du, eps; dense P and A) set up once and updated
-  in place, on the first --condensed-steps steps.
-A second closed loop with model_refresh_tol > 0 measures the refresh shortcut and its effect on
-tracking, and a closed loop with tight OSQP tolerances measures the effect of the real-time
-tolerances. The last line printed is JSON.
+Main closed loop (timed): rho = (speed, fuel) ramps and steps across the grid, set-points step
+around the model's steady state x_ss(rho), a steady-state-inverse feed-forward, and a linear
+LPV plant of the table's own structure (its state lags and lagged inputs, fuel included for
+Model C) in deviation form around x_ss(rho), u_ss(rho), with model mismatch: B 20 % larger and
+the lag-one A's diagonal 2 % slower (1 - a -> 0.98 (1 - a)). The weights switch by speed
+region through step(weights=...). Optional sensor noise (--noise: the estimator's
+measurement_std). The timed work is the whole mpc.step() call (Kalman update and prediction,
+LPV interpolation, terminal DARE and matrix update each step (model_refresh_tol 0), QP vectors,
+LQR warm start, OSQP solve and read-out), measured with perf_counter_ns around the call, after
+a warm-up that runs every code path once (numba compile / cache load).
+
+Named baseline "osqp_setup_each_step", interleaved in the same loop: right after each controller
+step, the very QP the controller has just solved (copies of its P, A, q, l, u values and
+patterns, and cfg.osqp_settings) is assembled as scipy CSC, set up in a NEW osqp.OSQP() and
+solved cold; that assembly, setup and solve is timed. Reported: its median/p99, the ratio
+baseline median / controller median (speedup_vs_baseline) and the first-move difference
+between the two solutions (the controller's in-place updates and exact LQR warm start against
+a fresh setup from zero). Where the two differ by more than 0.1 %, up to --exact-check of those
+QPs are also solved to 1e-9 (untimed) to tell which one is off.
+
+Weight sweep (--sweep-weights W, 0 skips): W weight sets drawn log-uniformly within the tuning
+bounds of config.yaml (tuning.search.bounds_log10; q_x_egr = q_p_im * priority *
+x_egr_scale^2 as airpath.calibration.mpc_weights) x every grid point of the table: a short
+closed loop (--sweep-steps) on the point's frozen local model (same structure and mismatch as
+above) from steady state, with at step 5 a random set-point step (p_im N(0, 0.15) bar, x_egr
+N(0, 0.03), target x_egr >= 0.01), a random feed-forward step (N(0, 8) percentage points per
+input, clipped to the input bounds) and a random fuel step (-10, 0 or +10 mm^3; the controller
+gets the new fuel as rho and, for Model C, as its measured disturbance; Model C's plant takes
+it as its fuel input, the frozen plants of Models A and B have none). One controller serves
+the whole sweep (weights switched with step(weights=...), reset() per loop). Every step is a QP
+from a reachable state; a step whose QP OSQP did not solve within its iteration cap falls back
+(StepDiagnostics.fallback): sweep_failure_rate = fallbacks / steps; the first fallbacks are
+listed with their weights, point, step and status.
+
+--refresh-tol T (> 0): the main loop again with model_refresh_tol = T (the refresh shortcut),
+its time and tracking against the every-step refresh. --only-main: the main loop alone.
+The last line printed is JSON.
 """
 
 from __future__ import annotations
@@ -26,33 +53,97 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import math
 import os
 import sys
 import time
+from collections import Counter
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import osqp
-import scipy.linalg
 import scipy.sparse as sp
+import yaml
 
+from airpath.calibration import mpc_weights
 from airpath.lpv import LPVModel
-from airpath.mpc import (
-    MODEL_STRUCTURE,
-    MPCConfig,
-    MPCWeights,
-    RateBasedMPC,
-    terminal_cost_reference,
-)
-from airpath.mpc.model import augmented_model, extended_weights
+from airpath.mpc import MPCConfig, MPCWeights, RateBasedMPC
 from airpath.mpc.synthetic import synthetic_lpv
 
-X_MIN = (0.9, 0.0)
-X_MAX = (3.4, 0.45)
-U_MIN = (0.0, 0.0)
-U_MAX = (100.0, 100.0)
+ROOT = Path(__file__).resolve().parents[1]
 WEIGHTS_LOW = MPCWeights(q_p_im=1.0, q_x_egr=10.0, r_egr=1e-4, r_vgt=1e-4)
 WEIGHTS_HIGH = MPCWeights(q_p_im=2.0, q_x_egr=10.0, r_egr=2e-4, r_vgt=1e-4)
 SPEED_SWITCH_RPM = 2000.0   # weight region boundary (the study tunes weights per region)
+B_GAIN = 1.2                # plant B = 1.2 model B
+A_SLOWER = 0.98             # plant 1 - a_ii = 0.98 (1 - model a_ii), lag-one A
+SWEEP_CHANGE_STEP = 5       # the sweep's loops change set-point, feed-forward and fuel here
+SWEEP_SETPOINT_STD = (0.15, 0.03)   # bar, -
+SWEEP_FF_STD_PCT = 8.0
+SWEEP_FUEL_STEPS = (-10.0, 0.0, 10.0)
+SWEEP_MIN_X_EGR = 0.01
+_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+
+
+# -- plant -----------------------------------------------------------------------------------
+def mismatched(A_lags, B):
+    """The plant's coefficients from the model's: B 20 % larger, lag-one diagonal 2 % slower."""
+    A_p = np.array(A_lags, dtype=float)
+    d = np.arange(2)
+    A_p[..., 0, d, d] = 1.0 - A_SLOWER * (1.0 - A_p[..., 0, d, d])
+    return A_p, B_GAIN * np.asarray(B, dtype=float)
+
+
+class Plant:
+    """Linear plant of the LPV table's own structure in deviation form:
+
+        x_{k+1} = x_ss + sum_a A_a (x_{k+1-a} - x_ss) + B (U_k - u_ss[q])
+
+    with U_k = (u_{q, k-l}) over the structure's input lags (q = EGR, VGT, fuel) and the
+    coefficients, x_ss and u_ss of the mismatched table at rho_k (lpv given), or frozen
+    (`frozen` = (A_lags, B, x_ss, u_ss), the sweep's local models).
+    """
+
+    def __init__(self, structure, x0, u0, lpv: LPVModel | None = None, frozen=None):
+        self.lpv = lpv
+        self.frozen = frozen
+        self.q_of = np.array([q for q, _ in structure.input_lags])
+        self.l_of = np.array([lag for _, lag in structure.input_lags])
+        self.na = structure.na
+        self.reset(x0, u0)
+
+    def reset(self, x0, u0):
+        self.xh = np.tile(np.asarray(x0, float), (self.na, 1))             # x_k, x_{k-1}, ..
+        self.uh = np.tile(np.asarray(u0, float), (int(self.l_of.max()) + 1, 1))  # u_k, ..
+
+    def step(self, u, speed=None, fuel=None):
+        """Apply u_k (m,) and return x_{k+1}."""
+        self.uh[1:] = self.uh[:-1]
+        self.uh[0] = u
+        if self.frozen is not None:
+            A_lags, B, x_ss, u_ss = self.frozen
+        else:
+            loc = self.lpv.at(speed, fuel)
+            A_lags, B, x_ss, u_ss = loc.A_lags, loc.B, loc.x_ss, loc.u_ss
+        x = x_ss + B @ (self.uh[self.l_of, self.q_of] - u_ss[self.q_of])
+        for a in range(self.na):
+            x = x + A_lags[a] @ (self.xh[a] - x_ss)
+        self.xh[1:] = self.xh[:-1]
+        self.xh[0] = x
+        return x
+
+
+def mismatched_lpv(lpv: LPVModel) -> LPVModel:
+    A_p, B_p = mismatched(lpv.A_lags, lpv.B)
+    return LPVModel(lpv.speed_grid_rpm, lpv.fuel_grid_mm3, A_p[:, :, 0], B_p, lpv.x_ss,
+                    lpv.u_ss, name=f"{lpv.name} (plant)", A_lags=A_p, structure=lpv.structure)
+
+
+def steady_gain(loc) -> np.ndarray:
+    """(2, 2) steady-state gain of the local model from (EGR, VGT) [%] to x."""
+    q_of = np.array([q for q, _ in loc.structure.input_lags])
+    B_sum = np.stack([loc.B[:, q_of == q].sum(axis=1) for q in range(2)], axis=1)
+    return np.linalg.solve(np.eye(2) - loc.A_lags.sum(axis=0), B_sum)
 
 
 # -- scenario --------------------------------------------------------------------------------
@@ -95,84 +186,137 @@ def scenario(lpv: LPVModel, steps: int, seed: int):
     return speed, fuel, offsets
 
 
-class Plant:
-    """x_{k+1} = x_ss + A_p (x_k - x_ss) + B_p (u_k - u_ss) at rho_k, with model mismatch."""
-
-    def __init__(self, lpv: LPVModel):
-        self.lpv = lpv
-
-    def step(self, x, u, speed, fuel):
-        loc = self.lpv.at(speed, fuel)
-        A_p = loc.A.copy()
-        A_p[np.diag_indices(2)] = 1.0 - 0.98 * (1.0 - np.diag(loc.A))
-        B_p = 1.2 * loc.B
-        u_full = np.concatenate([u, [fuel]])[: loc.B.shape[1]]
-        return loc.x_ss + A_p @ (x - loc.x_ss) + B_p @ (u_full - loc.u_ss)
-
-
-def feed_forward(lpv: LPVModel, r, speed, fuel):
+def feed_forward(loc, r, cfg: MPCConfig):
     """Steady-state inverse of the model at rho (the study's look-up table), clipped."""
-    loc = lpv.at(speed, fuel)
-    G = np.linalg.solve(np.eye(2) - loc.A, loc.B[:, :2])
-    du = np.linalg.lstsq(G, r - loc.x_ss, rcond=1e-6)[0]
-    return np.clip(loc.u_ss[:2] + du, U_MIN, U_MAX)
+    du = np.linalg.lstsq(steady_gain(loc), r - loc.x_ss, rcond=1e-6)[0]
+    return np.clip(loc.u_ss[:2] + du, cfg.u_min, cfg.u_max)
 
 
-def setpoint(lpv: LPVModel, offset, speed, fuel):
-    r = lpv.at(speed, fuel).x_ss + offset
-    return np.clip(r, np.add(X_MIN, [0.05, 0.02]), np.subtract(X_MAX, [0.05, 0.02]))
+def setpoint(loc, offset, cfg: MPCConfig):
+    r = loc.x_ss + offset
+    return np.clip(r, np.add(cfg.x_min, [0.05, 0.02]), np.subtract(cfg.x_max, [0.05, 0.02]))
 
 
 def weights_at(speed):
     return WEIGHTS_HIGH if speed >= SPEED_SWITCH_RPM else WEIGHTS_LOW
 
 
-# -- closed loop -----------------------------------------------------------------------------
-def closed_loop(lpv, cfg, speed, fuel, offsets, record=False, baseline=False):
-    """Run the controller on the plant. Returns a dict of per-step arrays.
+def pct(a, q):
+    return float(np.percentile(a, q)) if len(a) else math.nan
 
-    record: keep each step's QP data; baseline: also solve each step's QP with Baseline right
-    after the controller step, so both see the same machine load.
+
+def stats(t_ms):
+    return dict(median_ms=float(np.median(t_ms)), p99_ms=pct(t_ms, 99),
+                max_ms=float(np.max(t_ms)))
+
+
+# -- the baseline: the controller's QP, a new OSQP problem each step ---------------------------
+def baseline_solve(mpc: RateBasedMPC, settings=None):
+    """Set up the QP the controller has just solved in a new OSQP problem and solve it cold.
+
+    Returns (milliseconds of CSC assembly + setup + solve, u_0 (2,) [%], solved, iterations).
+    settings: OSQP settings (default: the controller's, mpc.cfg.osqp_settings).
+    """
+    q = mpc.qp
+    Px, Pi, Pp = mpc._Px.copy(), q.P_indices.copy(), q.P_indptr.copy()
+    Ax, Ai, Ap = mpc._Ax.copy(), q.A_indices.copy(), q.A_indptr.copy()
+    qv, lo, hi = mpc._q.copy(), mpc._l.copy(), mpc._u.copy()
+    settings = dict(mpc.cfg.osqp_settings if settings is None else settings)
+    t = time.perf_counter_ns()
+    P = sp.csc_matrix((Px, Pi, Pp), shape=(q.n, q.n))
+    A = sp.csc_matrix((Ax, Ai, Ap), shape=(q.m, q.n))
+    prob = osqp.OSQP()
+    prob.setup(P, qv, A, lo, hi, **settings)
+    res = prob.solve(raise_error=False)
+    t_ms = (time.perf_counter_ns() - t) * 1e-6
+    ok = int(res.info.status_val) == _SOLVED
+    u0 = (np.clip(res.x[q.iu:q.iu + 2] * mpc.scaling.su, mpc.cfg.u_min, mpc.cfg.u_max) if ok
+          else np.full(2, np.nan))
+    return t_ms, u0, ok, int(res.info.iter)
+
+
+def warm_up(mpc: RateBasedMPC, loc, speed, fuel, baseline=False):
+    """Compile / load every kernel and warm the caches before timing: steps at steady state
+    (exact LQR start), towards a far set-point (saturated inputs, ADMM and polishing), with a
+    weight switch and a fuel change; the baseline's path too."""
+    x, u = loc.x_ss, loc.u_ss[:2]
+    far = loc.x_ss + np.array([0.6, -0.1])
+    for r, w, f in ((x, WEIGHTS_LOW, fuel), (far, WEIGHTS_HIGH, fuel + 5.0),
+                    (x, WEIGHTS_LOW, fuel)):
+        mpc.reset(x, u, u)
+        for _ in range(10):
+            mpc.step(x, r, u, speed, f, weights=w)
+            if baseline:
+                baseline_solve(mpc)
+
+
+def exact_settings(cfg: MPCConfig) -> dict:
+    """The controller's OSQP settings solved to 1e-9 with polishing (the exact reference)."""
+    return dict(cfg.osqp_settings, eps_abs=1e-9, eps_rel=1e-9, max_iter=200000,
+                polishing=True, check_termination=25)
+
+
+# -- main closed loop --------------------------------------------------------------------------
+def closed_loop(lpv, cfg, speed, fuel, offsets, baseline=False, noise=False, seed=0,
+                exact_max=0, exact_tol_pct=0.1):
+    """The controller on the LPV plant. Returns a dict of per-step arrays and counters.
+
+    baseline: solve each step's QP with baseline_solve right after the controller step;
+    exact_max: also solve (untimed) up to this many of the QPs where the two first moves differ
+    by more than exact_tol_pct [%] to 1e-9, to tell which of the two is off.
     """
     T = speed.size
     mpc = RateBasedMPC(lpv, cfg, weights_at(speed[0]))
-    plant = Plant(lpv)
-    x = lpv.at(speed[0], fuel[0]).x_ss.copy()
-    r = setpoint(lpv, offsets[0], speed[0], fuel[0])
-    u = feed_forward(lpv, r, speed[0], fuel[0])
+    plant_lpv = mismatched_lpv(lpv)
+    rng = np.random.default_rng(seed + 7)
+    noise_std = np.asarray(cfg.estimator.measurement_std) if noise else np.zeros(2)
+    loc = lpv.at(speed[0], fuel[0])
+    x = loc.x_ss.copy()
+    r = setpoint(loc, offsets[0], cfg)
+    u = feed_forward(loc, r, cfg)
+    m = lpv.n_inputs
+
+    def u_full(u2, f):
+        return np.concatenate([u2, [f]])[:m]
+
+    warm_up(mpc, loc, speed[0], fuel[0], baseline)
     mpc.reset(x, u, u)
-    # Compile and warm caches before timing.
-    for _ in range(3):
-        mpc.step(x, r, u, speed[0], fuel[0])
-    mpc.reset(x, u, u)
+    plant = Plant(lpv.structure, x, u_full(u, fuel[0]), lpv=plant_lpv)
     out = {k: np.zeros(T) for k in ("t_ms", "iters", "refreshed", "fallback")}
     out.update(x=np.zeros((T, 2)), r=np.zeros((T, 2)), u=np.zeros((T, 2)))
-    qp_data = []
-    base = None
+    statuses = Counter()
     if baseline:
-        base = Baseline(lpv, cfg, weights_at(speed[0]))
-        out.update(base_ms=np.zeros(T), base_u=np.zeros((T, 2)), base_ok=np.zeros(T, bool))
+        out.update(base_ms=np.full(T, np.nan), base_u=np.full((T, 2), np.nan),
+                   base_ok=np.zeros(T, bool), base_iters=np.zeros(T))
+        out["exact"] = []   # (step, controller u, baseline u, exact u)
+        exact = exact_settings(cfg)
     gc.collect()
     for k in range(T):
-        r = setpoint(lpv, offsets[k], speed[k], fuel[k])
-        uff = feed_forward(lpv, r, speed[k], fuel[k])
+        loc = lpv.at(speed[k], fuel[k])
+        r = setpoint(loc, offsets[k], cfg)
+        uff = feed_forward(loc, r, cfg)
+        y = x + noise_std * rng.standard_normal(2) if noise else x
         w = weights_at(speed[k])
-        if record or base is not None:
-            x_prev, u_prev, uff_prev = mpc.memory
-            data = (x.copy(), x_prev, r.copy(), u_prev + uff - uff_prev, speed[k], fuel[k], w)
-            qp_data.append(data)
         t = time.perf_counter_ns()
-        u, d = mpc.step(x, r, uff, speed[k], fuel[k], weights=w)
+        u, d = mpc.step(y, r, uff, speed[k], fuel[k], weights=w)
         out["t_ms"][k] = (time.perf_counter_ns() - t) * 1e-6
         out["iters"][k] = d.iterations
         out["refreshed"][k] = d.model_refreshed
         out["fallback"][k] = d.fallback
+        statuses[d.status] += 1
         out["x"][k], out["r"][k], out["u"][k] = x, r, u
-        if base is not None:
-            out["base_ms"][k], out["base_u"][k], out["base_ok"][k] = base.step(data)
-        x = plant.step(x, u, speed[k], fuel[k])
+        if baseline and d.status_val > 0:   # a QP was set up and solved this step
+            (out["base_ms"][k], out["base_u"][k], out["base_ok"][k],
+             out["base_iters"][k]) = baseline_solve(mpc)
+            if (len(out["exact"]) < exact_max and not d.fallback and out["base_ok"][k]
+                    and np.abs(out["base_u"][k] - u).max() > exact_tol_pct):
+                _, ue, ok_e, _ = baseline_solve(mpc, exact)
+                if ok_e:
+                    out["exact"].append((k, u.copy(), out["base_u"][k].copy(), ue))
+        x = plant.step(u_full(u, fuel[k]), speed[k], fuel[k])
     out["failures"] = mpc.failures
-    out["qp_data"] = qp_data
+    out["lqr_exact"] = mpc.lqr_exact
+    out["statuses"] = dict(statuses)
     return out
 
 
@@ -182,247 +326,100 @@ def tracking(run, skip=0):
     return np.sqrt(np.mean(e**2, axis=0))
 
 
-def stats(t_ms):
-    return dict(median_ms=float(np.median(t_ms)), p99_ms=float(np.percentile(t_ms, 99)),
-                max_ms=float(np.max(t_ms)))
+# -- the weight sweep --------------------------------------------------------------------------
+def draw_weights(n, tuning_cfg, rng):
+    """n weight sets log-uniform within tuning.search.bounds_log10: (log10 values, MPCWeights)."""
+    bounds = tuning_cfg["search"]["bounds_log10"]
+    names = ("q_p_im", "x_egr_priority", "r_egr", "r_vgt")
+    lo = np.array([bounds[k][0] for k in names], float)
+    hi = np.array([bounds[k][1] for k in names], float)
+    logs = rng.uniform(lo, hi, size=(n, 4))
+    scale = float(tuning_cfg["x_egr_scale"])
+    ws = [mpc_weights(dict(zip(names, 10.0 ** row, strict=True)), scale) for row in logs]
+    return [dict(zip(names, map(float, row), strict=True)) for row in logs], ws
 
 
-# -- baselines: new OSQP problem every step -----------------------------------------------------
-def baseline_qp(lpv, cfg, data):
-    """The same QP, built the straightforward way (physical units, scipy.sparse blocks)."""
-    x_k, x_prev, r, u_bar, speed, fuel, w = data
-    N = cfg.horizon
-    loc = lpv.at(speed, fuel)
-    A, B = loc.A, loc.B[:, :2]
-    Q, R = w.Q_e, w.R
-    Pinf = terminal_cost_reference(A, B, Q, R)
-    I2, I_N = sp.eye(2), sp.eye(N)
-    # Dynamics: x_{j+1} - (I + A) x_j + A x_{j-1} - B u_j + B u_{j-1} = 0
-    S1 = sp.eye(N, k=-1)
-    S2 = sp.eye(N, k=-2)
-    Ax_ = sp.kron(I_N, I2) - sp.kron(S1, I2 + A) + sp.kron(S2, A)
-    Au_ = -sp.kron(I_N, B) + sp.kron(S1, B)
-    Aeq = sp.hstack([Ax_, Au_, sp.csc_matrix((2 * N, 2))])
-    beq = np.zeros(2 * N)
-    beq[:2] = x_k + A @ (x_k - x_prev) - B @ u_bar
-    beq[2:4] = -A @ x_k
-    Aineq_u = sp.hstack([sp.csc_matrix((2 * N, 2 * N)), sp.eye(2 * N), sp.csc_matrix((2 * N, 2))])
-    ones = sp.csc_matrix(np.tile(np.eye(2), (N, 1)))
-    Alo = sp.hstack([sp.eye(2 * N), sp.csc_matrix((2 * N, 2 * N)), ones])
-    Ahi = sp.hstack([sp.eye(2 * N), sp.csc_matrix((2 * N, 2 * N)), -ones])
-    Aeps = sp.hstack([sp.csc_matrix((2, 4 * N)), sp.eye(2)])
-    Acon = sp.vstack([Aeq, Aineq_u, Alo, Ahi, Aeps], format="csc")
-    inf = np.inf
-    lo = np.concatenate([beq, np.tile(U_MIN, N), np.tile(cfg.x_min, N), np.full(2 * N, -inf),
-                         np.zeros(2)])
-    hi = np.concatenate([beq, np.tile(U_MAX, N), np.full(2 * N, inf), np.tile(cfg.x_max, N),
-                         np.full(2, inf)])
-    # Cost (OSQP form): error on x_1..x_{N-1}, terminal on [x_N - x_{N-1}; x_N - r], du.
-    T = np.block([[-np.eye(2), np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])
-    Wx = sp.kron(sp.diags(np.r_[np.ones(N - 1), 0.0]), Q).tolil()
-    Wx[2 * N - 4:, 2 * N - 4:] += T.T @ Pinf @ T
-    D = sp.eye(N) - sp.eye(N, k=-1)
-    Wu = sp.kron(D.T @ D, R)
-    mu = np.asarray(cfg.slack_weight)
-    P = 2 * sp.block_diag([Wx.tocsc(), Wu, sp.diags(mu)], format="csc")
-    qx = np.tile(-Q @ r, N)
-    qx[-2:] = 0.0
-    qx[2 * N - 4:] += -(T.T @ Pinf @ np.r_[0.0, 0.0, r])
-    qu = np.zeros(2 * N)
-    qu[:2] = -R @ u_bar
-    q = 2 * np.concatenate([qx, qu, np.full(2, 0.5 * cfg.slack_linear_weight)])
-    return sp.triu(P, format="csc"), q, Acon, lo, hi
-
-
-class Baseline:
-    """The controller's own scaled QP, but re-created each step: lpv.at, scipy's DARE, the
-    matrices assembled as scipy CSC, a new OSQP problem set up and solved cold (the
-    controller's settings unless given)."""
-
-    def __init__(self, lpv, cfg, w0, settings=None):
-        from airpath.mpc.qp import SparseQPStructure, default_scaling
-
-        self.lpv, self.cfg = lpv, cfg
-        self.settings = settings or cfg.osqp_settings
-        self.big = float(osqp.constant("OSQP_INFTY"))
-        # Pattern and scaling are fixed by the first weights, as in the controller; building
-        # the pattern is not part of the timed work.
-        self.sc = default_scaling(cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max,
-                                  [w0.q_p_im, w0.q_x_egr], [w0.r_egr, w0.r_vgt])
-        self.S = SparseQPStructure(cfg.horizon, cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max,
-                                   self.sc)
-
-    def step(self, data):
-        """(milliseconds, u_0 (2,), solved) for one recorded QP."""
-        from airpath.mpc.kernels import fill_vectors
-
-        x_k, x_prev, r, u_bar, speed, fuel, w = data
-        cfg, S, sc = self.cfg, self.S, self.sc
-        t = time.perf_counter_ns()
-        loc = self.lpv.at(speed, fuel)
-        A, B = loc.A, np.ascontiguousarray(loc.B[:, :2])
-        qe, rr = np.array([w.q_p_im, w.q_x_egr]), np.array([w.r_egr, w.r_vgt])
-        Pinf = terminal_cost_reference(A, B, w.Q_e, w.R)
-        P, Acon = S.matrices(A, B, qe, rr, cfg.slack_weight, Pinf)
-        q = np.zeros(S.n)
-        lo = np.maximum(S.l_base, -self.big)
-        hi = np.minimum(S.u_base, self.big)
-        fill_vectors(np.r_[A.ravel(), B.ravel()], Pinf, qe, rr, cfg.slack_linear_weight, sc.sx,
-                     sc.su, sc.cost, cfg.horizon, x_k, x_prev, r, u_bar, q, lo, hi)
-        prob = osqp.OSQP()
-        prob.setup(P, q, Acon, lo, hi, **self.settings)
-        res = prob.solve(raise_error=False)
-        t_ms = (time.perf_counter_ns() - t) * 1e-6
-        u0 = np.clip(res.x[S.iu:S.iu + 2] * sc.su, U_MIN, U_MAX)
-        return t_ms, u0, res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
-
-
-def run_baseline(lpv, cfg, qp_data, settings=None):
-    """Baseline.step over recorded QPs: (milliseconds (n,), u_0 (n, 2), failures)."""
-    b = Baseline(lpv, cfg, qp_data[0][6], settings)
-    out = [b.step(d) for d in qp_data]
-    return (np.array([o[0] for o in out]), np.array([o[1] for o in out]),
-            sum(not o[2] for o in out))
-
-
-def run_naive(lpv, cfg, qp_data):
-    """Physical units, OSQP's own scaling and defaults (tolerances as the controller)."""
-    s = cfg.osqp_settings
-    settings = dict(eps_abs=s["eps_abs"], eps_rel=s["eps_rel"], polishing=False, verbose=False)
-    t_ms, u0, fails = [], [], 0
-    for data in qp_data:
-        t = time.perf_counter_ns()
-        P, q, Acon, lo, hi = baseline_qp(lpv, cfg, data)
-        prob = osqp.OSQP()
-        prob.setup(P, q, Acon, lo, hi, **settings)
-        res = prob.solve(raise_error=False)
-        t_ms.append((time.perf_counter_ns() - t) * 1e-6)
-        N = cfg.horizon
-        fails += res.info.status_val != osqp.SolverStatus.OSQP_SOLVED
-        u0.append(np.clip(res.x[2 * N:2 * N + 2], U_MIN, U_MAX))
-    return np.array(t_ms), np.array(u0), fails
-
-
-# -- condensed formulation ---------------------------------------------------------------------
-class Condensed:
-    """Decision variables (du_0..du_{N-1}, eps), scaled; OSQP set up once, updated in place."""
-
-    def __init__(self, lpv, cfg):
-        self.lpv, self.cfg, self.N = lpv, cfg, cfg.horizon
-        N = self.N
-        self.sx = np.subtract(cfg.x_max, cfg.x_min)
-        self.su = np.subtract(cfg.u_max, cfg.u_min)
-        self.dcol = np.r_[np.tile(self.su, N), self.sx]
-        # Lower-triangular cumulative sum for u_j = u_bar + sum_{i<=j} du_i
-        self.Lu = np.kron(np.tril(np.ones((N, N))), np.eye(2))
-        n = 2 * N + 2
-        self.n = n
-        self.m = 2 * N + 4 * N + 2
-        self.prob = None
-        self.iu = np.triu_indices(n)
-
-    def build(self, data):
-        x_k, x_prev, r, u_bar, speed, fuel, w = data
-        N, cfg = self.N, self.cfg
-        loc = self.lpv.at(speed, fuel)
-        A, B = loc.A, loc.B[:, :2]
-        A_ext, B_ext = augmented_model(A, B)
-        Q_ext, R_ext = extended_weights(w.Q_e, w.R)
-        Pinf = terminal_cost_reference(A, B, w.Q_e, w.R)
-        P_N = np.zeros((8, 8))
-        P_N[:4, :4] = Pinf
-        # Impulse responses A_ext^i B_ext and powers A_ext^j (j = 0..N)
-        pw = [np.eye(8)]
-        for _ in range(N):
-            pw.append(A_ext @ pw[-1])
-        imp = [p @ B_ext for p in pw[:N]]
-        Gam = np.zeros((N * 8, N * 2))   # rows: x_ext_1..x_ext_N
-        for j in range(1, N + 1):
-            for i in range(j):
-                Gam[(j - 1) * 8:j * 8, 2 * i:2 * i + 2] = imp[j - 1 - i]
-        Phi = np.vstack(pw[1:])
-        x0 = np.r_[x_k - x_prev, x_k - r, x_prev, u_bar]
-        Qbar = scipy.linalg.block_diag(*([Q_ext] * (N - 1) + [P_N]))
-        H = Gam.T @ Qbar @ Gam + np.kron(np.eye(N), R_ext)
-        f = Gam.T @ Qbar @ (Phi @ x0)
-        mu = np.asarray(cfg.slack_weight)
-        n = self.n
-        Pd = np.zeros((n, n))
-        Pd[:2 * N, :2 * N] = 2 * H
-        Pd[2 * N:, 2 * N:] = 2 * np.diag(mu)
-        q = np.r_[2 * f, np.full(2, cfg.slack_linear_weight)]
-        # states x_j (j = 1..N) = rows 4:6 + rows 0:2 of x_ext_j ... x_j = x_{j-1} + dx_j
-        sel = np.zeros((2, 8))
-        sel[:, 0:2] = np.eye(2)
-        sel[:, 4:6] = np.eye(2)
-        Sx = np.kron(np.eye(N), sel)
-        Gx = Sx @ Gam
-        x_free = Sx @ (Phi @ x0)
-        ones = np.tile(np.eye(2), (N, 1))
-        Ad = np.zeros((self.m, n))
-        Ad[:2 * N, :2 * N] = self.Lu
-        Ad[2 * N:4 * N, :2 * N] = Gx
-        Ad[2 * N:4 * N, 2 * N:] = ones
-        Ad[4 * N:6 * N, :2 * N] = Gx
-        Ad[4 * N:6 * N, 2 * N:] = -ones
-        Ad[6 * N:, 2 * N:] = np.eye(2)
-        ub_rep = np.tile(u_bar, N)
-        lo = np.r_[np.tile(U_MIN, N) - ub_rep, np.tile(cfg.x_min, N) - x_free,
-                   np.full(2 * N, -np.inf), np.zeros(2)]
-        hi = np.r_[np.tile(U_MAX, N) - ub_rep, np.full(2 * N, np.inf),
-                   np.tile(cfg.x_max, N) - x_free, np.full(2, np.inf)]
-        # scaling: variables by ranges, state rows by state ranges, u rows by input ranges
-        rs = np.r_[np.tile(1 / self.su, N), np.tile(1 / self.sx, 2 * N), 1 / self.sx]
-        D = self.dcol
-        c = 1.0 / np.max(np.abs(np.diag(Pd)) * D**2)
-        Pd = c * (D[:, None] * Pd * D[None, :])
-        q = c * D * q
-        Ad = rs[:, None] * Ad * D[None, :]
-        lo, hi = rs * lo, rs * hi
-        return Pd, q, Ad, lo, hi
-
-    def step(self, data):
-        """(u_0, status, milliseconds of the OSQP update and solve alone)."""
-        Pd, q, Ad, lo, hi = self.build(data)
-        lo = np.maximum(lo, -1e30)
-        hi = np.minimum(hi, 1e30)
-        Pu = Pd[self.iu[0], self.iu[1]]
-        if self.prob is None:
-            self.P_csc = sp.csc_matrix(np.triu(np.ones((self.n, self.n))))
-            tri = np.kron(np.tril(np.ones((self.N, self.N))), np.ones((2, 2)))
-            self.A_mask = np.vstack([tri, tri, tri, np.zeros((2, 2 * self.N))]) > 0
-            self.A_mask = np.hstack([self.A_mask, np.ones((self.m, 2), bool)])
-            self.A_csc = sp.csc_matrix(self.A_mask.astype(float))
-            self.P_order = np.lexsort((self.iu[0], self.iu[1]))
-            rows, cols = np.nonzero(self.A_mask.T)   # column-major order
-            self.A_rows, self.A_cols = cols, rows
-            P = sp.csc_matrix((Pu[self.P_order], self.P_csc.indices, self.P_csc.indptr),
-                              shape=(self.n, self.n))
-            Acon = sp.csc_matrix((Ad[self.A_rows, self.A_cols], self.A_csc.indices,
-                                  self.A_csc.indptr), shape=(self.m, self.n))
-            self.prob = osqp.OSQP()
-            self.prob.setup(P, q, Acon, lo, hi, **self.cfg.osqp_settings)
-        Px, Ax = Pu[self.P_order], Ad[self.A_rows, self.A_cols]
-        t = time.perf_counter_ns()
-        self.prob.update(Px=Px, Ax=Ax, q=q, l=lo, u=hi)
-        res = self.prob.solve(raise_error=False)
-        t_solve = (time.perf_counter_ns() - t) * 1e-6
-        du0 = res.x[:2] * self.su
-        return data[3] + du0, res.info.status_val, t_solve
-
-
-def run_condensed(lpv, cfg, qp_data):
-    c = Condensed(lpv, cfg)
-    c.step(qp_data[0])   # setup outside the timing
-    t_ms, t_solve, u0, fails = [], [], [], 0
-    for data in qp_data:
-        t = time.perf_counter_ns()
-        u, status, ts = c.step(data)
-        t_ms.append((time.perf_counter_ns() - t) * 1e-6)
-        t_solve.append(ts)
-        fails += status != osqp.SolverStatus.OSQP_SOLVED
-        u0.append(np.clip(u, U_MIN, U_MAX))
-    return np.array(t_ms), np.array(t_solve), np.array(u0), fails
+def sweep(lpv, cfg, n_sets, n_steps, tuning_cfg, seed, max_reported=10):
+    rng = np.random.default_rng(seed + 1)
+    logs, ws = draw_weights(n_sets, tuning_cfg, rng)
+    st = lpv.structure
+    m = lpv.n_inputs
+    A_p, B_p = mismatched(lpv.A_lags, lpv.B)
+    ns, nf = lpv.speed_grid_rpm.size, lpv.fuel_grid_mm3.size
+    points = [(i, j) for i in range(ns) for j in range(nf)]
+    mpc = RateBasedMPC(lpv, cfg, ws[0])
+    plant = Plant(st, lpv.x_ss[0, 0], lpv.u_ss[0, 0], frozen=(A_p[0, 0], B_p[0, 0],
+                                                             lpv.x_ss[0, 0], lpv.u_ss[0, 0]))
+    u_min, u_max = np.asarray(cfg.u_min), np.asarray(cfg.u_max)
+    n_tot = n_sets * len(points) * n_steps
+    iters = np.empty(n_tot, dtype=np.int32)
+    t_ms = np.empty(n_tot)
+    statuses = Counter()
+    failures = []
+    n_fail = 0
+    loops_failing = 0
+    dare_failures = 0
+    c = 0
+    t0 = time.perf_counter()
+    for s, w in enumerate(ws):
+        for i, j in points:
+            speed = float(lpv.speed_grid_rpm[i])
+            fuel0 = float(lpv.fuel_grid_mm3[j])
+            x_ss, u_ss = lpv.x_ss[i, j], lpv.u_ss[i, j]
+            dr = rng.normal(0.0, SWEEP_SETPOINT_STD)
+            dff = rng.normal(0.0, SWEEP_FF_STD_PCT, 2)
+            dfuel = float(rng.choice(SWEEP_FUEL_STEPS))
+            r1 = x_ss + dr
+            r1[1] = max(r1[1], SWEEP_MIN_X_EGR)
+            uff0 = u_ss[:2].copy()
+            uff1 = np.clip(uff0 + dff, u_min, u_max)
+            fuel1 = fuel0 + dfuel
+            plant.frozen = (A_p[i, j], B_p[i, j], x_ss, u_ss)
+            plant.reset(x_ss, u_ss)
+            mpc.reset(x_ss, uff0, uff0)
+            x = x_ss.copy()
+            u_in = u_ss.copy()
+            fail_here = 0
+            for k in range(n_steps):
+                late = k >= SWEEP_CHANGE_STEP
+                r, uff, f = (r1, uff1, fuel1) if late else (x_ss, uff0, fuel0)
+                t = time.perf_counter_ns()
+                u, d = mpc.step(x, r, uff, speed, f, weights=w if k == 0 else None)
+                t_ms[c] = (time.perf_counter_ns() - t) * 1e-6
+                iters[c] = d.iterations
+                c += 1
+                statuses[d.status] += 1
+                if d.fallback:
+                    n_fail += 1
+                    fail_here += 1
+                    if len(failures) < max_reported:
+                        failures.append(dict(
+                            weight_set=s, log10=logs[s], weights=w.as_array().tolist(),
+                            speed_rpm=speed, fuel_mm3=fuel0, step=k, status=d.status,
+                            iterations=int(d.iterations), setpoint_step=dr.tolist(),
+                            ff_step_pct=dff.tolist(), fuel_step_mm3=dfuel,
+                            x=x.tolist(), r=r.tolist()))
+                u_in[:2] = u
+                if m == 3:
+                    u_in[2] = f
+                x = plant.step(u_in)
+            loops_failing += fail_here > 0
+            dare_failures += mpc.dare_failures
+            mpc.dare_failures = 0
+    wall = time.perf_counter() - t0
+    st_t = stats(t_ms[:c])
+    return dict(
+        sweep_weight_sets=n_sets, sweep_points=len(points), sweep_steps_per_loop=n_steps,
+        sweep_steps=int(c), sweep_failures=int(n_fail),
+        sweep_failure_rate=n_fail / c if c else math.nan,
+        sweep_loops_with_failures=int(loops_failing),
+        sweep_dare_failures=int(dare_failures),
+        sweep_iterations_p50=pct(iters[:c], 50), sweep_iterations_p99=pct(iters[:c], 99),
+        sweep_iterations_max=int(iters[:c].max()) if c else 0,
+        sweep_status_counts=dict(statuses),
+        sweep_step_median_ms=st_t["median_ms"], sweep_step_p99_ms=st_t["p99_ms"],
+        sweep_step_max_ms=st_t["max_ms"], sweep_wall_s=wall,
+        sweep_first_failures=failures)
 
 
 # -- main --------------------------------------------------------------------------------------
@@ -438,161 +435,154 @@ def parse_osqp(items):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lpv", help="LPV table (Parquet) to load instead of the synthetic 11x9")
+    ap.add_argument("--config", default=str(ROOT / "config" / "config.yaml"),
+                    help="study config: its `mpc` section and tuning bounds")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--noise", action="store_true",
+                    help="sensor noise of the estimator's measurement_std in the main loop")
     ap.add_argument("--refresh-tol", type=float, default=0.1,
-                    help="model_refresh_tol of the shortcut run (fraction of a grid cell)")
-    ap.add_argument("--main-refresh-tol", type=float, default=0.0,
-                    help="model_refresh_tol of the main (timed, reported) run")
-    ap.add_argument("--condensed-steps", type=int, default=300)
-    ap.add_argument("--naive-steps", type=int, default=200)
-    ap.add_argument("--exact-steps", type=int, default=500,
-                    help="steps whose QP is also solved exactly, to measure the solver error")
+                    help="model_refresh_tol of the shortcut run (fraction of a grid cell); 0 "
+                         "skips it")
+    ap.add_argument("--sweep-weights", type=int, default=200,
+                    help="random weight sets of the sweep (x every grid point); 0 skips it")
+    ap.add_argument("--sweep-steps", type=int, default=40, help="steps of each sweep loop")
     ap.add_argument("--no-baseline", action="store_true")
-    ap.add_argument("--interleave", action="store_true",
-                    help="solve each baseline QP right after the controller step (both then see "
-                         "the same load, and the controller a cache the baseline has churned)")
+    ap.add_argument("--exact-check", type=int, default=300,
+                    help="re-solve to 1e-9 (untimed) up to this many QPs where the controller's "
+                         "and the baseline's first moves differ by > 0.1 %%")
     ap.add_argument("--only-main", action="store_true",
-                    help="time the main run only (for settings sweeps)")
-    ap.add_argument("--warm-start", default="shift", choices=("shift", "previous", "none"))
+                    help="the timed main loop only (no baseline, sweep or shortcut)")
     ap.add_argument("--osqp", nargs="*", metavar="KEY=VALUE", help="OSQP setting overrides")
     args = ap.parse_args(argv)
     if args.steps < 2000:
         print("note: the benchmark is specified for >= 2000 steps", file=sys.stderr)
 
+    study = yaml.safe_load(Path(args.config).read_text())
+    cfg = MPCConfig.from_dict(study["mpc"], source=f"{args.config} mpc")
+    osqp_over = parse_osqp(args.osqp)
+    if osqp_over:
+        cfg = cfg.with_osqp(**osqp_over)
     if args.lpv:
         import pandas as pd
 
         lpv = LPVModel.from_table(pd.read_parquet(args.lpv), name=os.path.basename(args.lpv),
-                                  source=args.lpv, structure=MODEL_STRUCTURE)
+                                  source=args.lpv, structure=cfg.structure)
     else:
         lpv = synthetic_lpv(11, 9, n_inputs=2, seed=args.seed)
     speed, fuel, offsets = scenario(lpv, args.steps, args.seed)
-    base = dict(horizon=50, dt_s=0.02, x_min=X_MIN, x_max=X_MAX, u_min=U_MIN, u_max=U_MAX,
-                slack_weight=1e4)
-    osqp_over = parse_osqp(args.osqp)
-    base["warm_start"] = args.warm_start
-    cfg = MPCConfig(**base, osqp=osqp_over, model_refresh_tol=args.main_refresh_tol)
     print(f"LPV: {lpv.name or 'synthetic'} {lpv.speed_grid_rpm.size}x{lpv.fuel_grid_mm3.size}, "
-          f"{lpv.n_inputs} inputs; {args.steps} steps of {cfg.dt_s * 1e3:.0f} ms, N = "
-          f"{cfg.horizon}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+          f"{lpv.n_inputs} inputs, structure {lpv.structure.name} ({lpv.structure.spec}); "
+          f"{args.steps} steps of {cfg.dt_s * 1e3:.0f} ms, N = {cfg.horizon}, estimator "
+          f"{cfg.estimator.kind}, fuel term {cfg.fuel_disturbance and lpv.n_inputs == 3}; load "
+          f"average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     print(f"OSQP settings: {cfg.osqp_settings}")
+    with_base = not (args.no_baseline or args.only_main)
 
-    main_run = closed_loop(lpv, cfg, speed, fuel, offsets, record=True,
-                           baseline=args.interleave and not args.no_baseline)
+    main_run = closed_loop(lpv, cfg, speed, fuel, offsets, baseline=with_base,
+                           noise=args.noise, seed=args.seed, exact_max=args.exact_check)
     st = stats(main_run["t_ms"])
     rm = tracking(main_run, 50)
-    print(f"controller (sparse, in-place, refresh tol {cfg.model_refresh_tol}): median "
-          f"{st['median_ms']:.3f} ms, p99 {st['p99_ms']:.3f} ms, max {st['max_ms']:.3f} ms, "
-          f"iterations median {np.median(main_run['iters']):.0f} / max "
-          f"{main_run['iters'].max():.0f}, failures {main_run['failures']}, "
-          f"RMS error p_im {rm[0] * 1e3:.2f} mbar, x_egr {rm[1] * 1e3:.3f} e-3")
-    result = dict(steps=args.steps, **st, failures=int(main_run["failures"]),
-                  iterations_median=float(np.median(main_run["iters"])),
-                  iterations_max=int(main_run["iters"].max()),
+    it = main_run["iters"]
+    print(f"controller (whole mpc.step, refresh tol {cfg.model_refresh_tol}): median "
+          f"{st['median_ms']:.3f} ms, p99 {st['p99_ms']:.3f} ms, max {st['max_ms']:.3f} ms; "
+          f"iterations median {np.median(it):.0f} / p99 {pct(it, 99):.0f} / max {it.max():.0f}; "
+          f"fallbacks {main_run['failures']}; exact LQR starts {main_run['lqr_exact']}; RMS "
+          f"error p_im {rm[0] * 1e3:.2f} mbar, x_egr {rm[1] * 1e3:.3f} e-3")
+    result = dict(lpv=lpv.name or "synthetic", structure=lpv.structure.spec,
+                  estimator=cfg.estimator.kind, noise=args.noise, steps=args.steps, **st,
+                  fallbacks=int(main_run["failures"]),
+                  iterations_median=float(np.median(it)), iterations_p99=pct(it, 99),
+                  iterations_max=int(it.max()),
+                  lqr_exact_fraction=main_run["lqr_exact"] / args.steps,
+                  status_counts=main_run["statuses"],
                   rms_error_p_im_bar=float(rm[0]), rms_error_x_egr=float(rm[1]),
-                  model_refresh_tol=cfg.model_refresh_tol,
-                  load_average=float(os.getloadavg()[0]))
+                  model_refresh_tol=cfg.model_refresh_tol)
 
-    # Solver accuracy: the controller's first moves against the same QPs solved to 1e-9 with
-    # polishing.
-    n = min(args.exact_steps, args.steps)
-    if n > 0:
-        exact = dict(cfg.osqp_settings, eps_abs=1e-9, eps_rel=1e-9, max_iter=100000,
-                     time_limit=100.0, polishing=True, check_termination=25)
-        _, eu, ef = run_baseline(lpv, cfg, main_run["qp_data"][:n], exact)
-        du = np.abs(eu - main_run["u"][:n]).max(axis=1)
-        ok = ~main_run["fallback"][:n].astype(bool)
-        du = du[ok]
-        print(f"first move vs the exact QP solution ({n} steps, exact solve failures {ef}): "
-              f"median {np.median(du):.4f} %, p99 {np.percentile(du, 99):.4f} %, max "
-              f"{du.max():.4f} %")
-        result["u0_error_vs_exact"] = dict(steps=n, median_pct=float(np.median(du)),
-                                           p99_pct=float(np.percentile(du, 99)),
-                                           max_pct=float(du.max()))
-
-    if args.only_main:
-        print(json.dumps(result))
-        return
-
-    # Effect of the real-time tolerances: the same loop with tight ones.
-    tight = cfg.with_osqp(eps_abs=1e-7, eps_rel=1e-7, max_iter=20000, time_limit=10.0,
-                          check_termination=25)
-    ref = closed_loop(lpv, tight, speed, fuel, offsets)
-    rr = tracking(ref, 50)
-    du = np.abs(main_run["u"] - ref["u"])
-    print(f"tight tolerances (1e-7): RMS error p_im {rr[0] * 1e3:.2f} mbar, x_egr "
-          f"{rr[1] * 1e3:.3f} e-3; |u - u_tight| max {du.max():.3f} %, mean {du.mean():.4f} %")
-    result["tight_tolerance"] = dict(rms_error_p_im_bar=float(rr[0]), rms_error_x_egr=float(rr[1]),
-                                     u_diff_max_pct=float(du.max()),
-                                     u_diff_mean_pct=float(du.mean()),
-                                     failures=int(ref["failures"]))
-
-    # The refresh shortcut.
-    sc_cfg = MPCConfig(**base, osqp=osqp_over, model_refresh_tol=args.refresh_tol)
-    sc_run = closed_loop(lpv, sc_cfg, speed, fuel, offsets)
-    sst = stats(sc_run["t_ms"])
-    rs = tracking(sc_run, 50)
-    du = np.abs(main_run["u"] - sc_run["u"])
-    frac = float(np.mean(sc_run["refreshed"]))
-    print(f"shortcut model_refresh_tol {args.refresh_tol}: refreshed {frac * 100:.1f} % of "
-          f"steps, median {sst['median_ms']:.3f} ms, p99 {sst['p99_ms']:.3f} ms, max "
-          f"{sst['max_ms']:.3f} ms, failures {sc_run['failures']}; RMS error p_im "
-          f"{rs[0] * 1e3:.2f} mbar ({(rs[0] / rm[0] - 1) * 100:+.1f} %), x_egr "
-          f"{rs[1] * 1e3:.3f} e-3 ({(rs[1] / rm[1] - 1) * 100:+.1f} %); |du| vs every-step "
-          f"refresh: max {du.max():.3f} %, mean {du.mean():.4f} %")
-    result["shortcut"] = dict(
-        model_refresh_tol=args.refresh_tol, refreshed_fraction=frac, **sst,
-        failures=int(sc_run["failures"]), rms_error_p_im_bar=float(rs[0]),
-        rms_error_x_egr=float(rs[1]),
-        rms_error_change_p_im_pct=float((rs[0] / rm[0] - 1) * 100),
-        rms_error_change_x_egr_pct=float((rs[1] / rm[1] - 1) * 100),
-        u_diff_max_pct=float(du.max()), u_diff_mean_pct=float(du.mean()))
-
-    if not args.no_baseline:
-        if args.interleave:
-            bt, bu = main_run["base_ms"], main_run["base_u"]
-            bf = int(np.sum(~main_run["base_ok"]))
-        else:
-            bt, bu, bf = run_baseline(lpv, cfg, main_run["qp_data"])
+    if with_base:
+        ok = main_run["base_ok"]
+        bt = main_run["base_ms"][np.isfinite(main_run["base_ms"])]
         bst = stats(bt)
-        du = np.abs(bu - main_run["u"])
-        print(f"baseline osqp_setup_each_step (same scaled QP, scipy DARE, CSC assembly, new "
-              f"OSQP setup, cold): median {bst['median_ms']:.3f} ms, p99 {bst['p99_ms']:.3f} ms, "
-              f"failures {bf}; |u0 - controller u0| median {np.median(du):.4f} %, max "
-              f"{du.max():.3f} %")
+        both = ok & ~main_run["fallback"].astype(bool)
+        du = np.abs(main_run["base_u"][both] - main_run["u"][both]).max(axis=1)
+        bi = main_run["base_iters"][np.isfinite(main_run["base_ms"])]
+        print(f"baseline osqp_setup_each_step (the controller's QP, CSC assembly + new OSQP setup "
+              f"+ cold solve): median {bst['median_ms']:.3f} ms, p99 {bst['p99_ms']:.3f} ms, "
+              f"iterations median {np.median(bi):.0f}, not solved {int(np.sum(~ok))}; ratio "
+              f"{bst['median_ms'] / st['median_ms']:.1f}x; |u0 - controller u0| median "
+              f"{np.median(du):.4f} %, max {du.max():.4f} %")
         result.update(baseline="osqp_setup_each_step", baseline_median_ms=bst["median_ms"],
-                      baseline_p99_ms=bst["p99_ms"], baseline_failures=int(bf),
+                      baseline_p99_ms=bst["p99_ms"], baseline_max_ms=bst["max_ms"],
+                      baseline_iterations_median=float(np.median(bi)),
+                      baseline_not_solved=int(np.sum(~ok)),
                       speedup_vs_baseline=bst["median_ms"] / st["median_ms"],
-                      baseline_u0_diff_median_pct=float(np.median(du)))
+                      baseline_u0_diff_median_pct=float(np.median(du)),
+                      baseline_u0_diff_p99_pct=pct(du, 99),
+                      baseline_u0_diff_max_pct=float(du.max()),
+                      baseline_u0_diff_over_0p1_pct=int(np.sum(du > 0.1)),
+                      baseline_u0_diff_over_1_pct=int(np.sum(du > 1.0)))
+        ex = main_run["exact"]
+        if ex:
+            ec = np.array([np.abs(c - e).max() for _, c, _, e in ex])
+            eb = np.array([np.abs(b - e).max() for _, _, b, e in ex])
+            worst = int(np.argmax(ec))
+            print(f"where the two differ by > 0.1 % ({len(ex)} steps re-solved to 1e-9): "
+                  f"|u0 - exact| controller median {np.median(ec):.3f} % / max {ec.max():.3f} "
+                  f"% ({np.sum(ec > 1.0)} over 1 %), baseline median {np.median(eb):.3f} % / "
+                  f"max {eb.max():.3f} % ({np.sum(eb > 1.0)} over 1 %); the "
+                  f"controller's worst at step {ex[worst][0]}: u0 {np.round(ex[worst][1], 2)}, "
+                  f"exact {np.round(ex[worst][3], 2)}")
+            result["u0_vs_exact_where_differing"] = dict(
+                steps=len(ex), controller_median_pct=float(np.median(ec)),
+                controller_max_pct=float(ec.max()),
+                controller_over_1_pct=int(np.sum(ec > 1.0)),
+                baseline_median_pct=float(np.median(eb)), baseline_max_pct=float(eb.max()),
+                baseline_over_1_pct=int(np.sum(eb > 1.0)), controller_worst_step=ex[worst][0])
     else:
         result.update(baseline=None, baseline_median_ms=None, speedup_vs_baseline=None)
 
-    if args.naive_steps > 0:
-        n = min(args.naive_steps, args.steps)
-        nt, nu_, nf = run_naive(lpv, cfg, main_run["qp_data"][:n])
-        nst = stats(nt)
-        ok = np.isfinite(nu_).all(axis=1)
-        du = np.abs(nu_ - main_run["u"][:n])[ok]
-        print(f"naive (physical units, scipy.sparse blocks, OSQP scaling and defaults, new "
-              f"setup) on {n} steps: median {nst['median_ms']:.3f} ms, p99 {nst['p99_ms']:.3f} "
-              f"ms, failures {nf}; |u0 - controller u0| median {np.median(du):.4f} %")
-        result["naive_physical"] = dict(steps=n, **nst, failures=int(nf),
-                                        u0_diff_median_pct=float(np.median(du)))
+    if args.only_main:
+        result["load_average"] = float(os.getloadavg()[0])
+        print(json.dumps(result))
+        return
 
-    if args.condensed_steps > 0:
-        n = min(args.condensed_steps, args.steps)
-        ct, cs, cu, cf = run_condensed(lpv, cfg, main_run["qp_data"][:n])
-        cst = stats(ct)
-        css = stats(cs)
-        du = np.abs(cu - main_run["u"][:n])
-        print(f"condensed (du, eps; dense P, A; in-place update) on {n} steps: whole step "
-              f"median {cst['median_ms']:.3f} ms, p99 {cst['p99_ms']:.3f} ms; OSQP update + "
-              f"solve alone median {css['median_ms']:.3f} ms, p99 {css['p99_ms']:.3f} ms; "
-              f"failures {cf}; |u0 - sparse u0| median {np.median(du):.4f} %")
-        result["condensed"] = dict(steps=n, **cst, solve_median_ms=css["median_ms"],
-                                   solve_p99_ms=css["p99_ms"], failures=int(cf),
-                                   u0_diff_median_pct=float(np.median(du)))
+    if args.refresh_tol > 0:
+        sc_run = closed_loop(lpv, replace(cfg, model_refresh_tol=args.refresh_tol), speed, fuel,
+                             offsets, noise=args.noise, seed=args.seed)
+        sst = stats(sc_run["t_ms"])
+        rs = tracking(sc_run, 50)
+        du = np.abs(main_run["u"] - sc_run["u"])
+        frac = float(np.mean(sc_run["refreshed"]))
+        print(f"shortcut model_refresh_tol {args.refresh_tol}: refreshed {frac * 100:.1f} % of "
+              f"steps, median {sst['median_ms']:.3f} ms, p99 {sst['p99_ms']:.3f} ms, max "
+              f"{sst['max_ms']:.3f} ms, fallbacks {sc_run['failures']}; RMS error p_im "
+              f"{rs[0] * 1e3:.2f} mbar ({(rs[0] / rm[0] - 1) * 100:+.1f} %), x_egr "
+              f"{rs[1] * 1e3:.3f} e-3 ({(rs[1] / rm[1] - 1) * 100:+.1f} %); |u| vs every-step "
+              f"refresh: max {du.max():.3f} %, mean {du.mean():.4f} %")
+        result["shortcut"] = dict(
+            model_refresh_tol=args.refresh_tol, refreshed_fraction=frac, **sst,
+            fallbacks=int(sc_run["failures"]), rms_error_p_im_bar=float(rs[0]),
+            rms_error_x_egr=float(rs[1]),
+            rms_error_change_p_im_pct=float((rs[0] / rm[0] - 1) * 100),
+            rms_error_change_x_egr_pct=float((rs[1] / rm[1] - 1) * 100),
+            u_diff_max_pct=float(du.max()), u_diff_mean_pct=float(du.mean()))
+
+    if args.sweep_weights > 0:
+        sw = sweep(lpv, cfg, args.sweep_weights, args.sweep_steps, study["tuning"], args.seed)
+        print(f"weight sweep: {sw['sweep_weight_sets']} weight sets x {sw['sweep_points']} "
+              f"points x {sw['sweep_steps_per_loop']} steps = {sw['sweep_steps']} QPs in "
+              f"{sw['sweep_wall_s']:.0f} s: fallbacks {sw['sweep_failures']} (rate "
+              f"{sw['sweep_failure_rate']:.2e}, {sw['sweep_loops_with_failures']} loops); "
+              f"iterations p50 {sw['sweep_iterations_p50']:.0f} / p99 "
+              f"{sw['sweep_iterations_p99']:.0f} / max {sw['sweep_iterations_max']}; step "
+              f"median {sw['sweep_step_median_ms']:.3f} ms, p99 {sw['sweep_step_p99_ms']:.3f} "
+              f"ms, max {sw['sweep_step_max_ms']:.3f} ms; statuses {sw['sweep_status_counts']}")
+        for f in sw["sweep_first_failures"]:
+            print(f"  fallback: set {f['weight_set']} log10 {f['log10']} at "
+                  f"({f['speed_rpm']:.0f} rpm, {f['fuel_mm3']:.0f} mm3) step {f['step']}: "
+                  f"{f['status']} after {f['iterations']} iterations")
+        result.update(sw)
+    result["load_average"] = float(os.getloadavg()[0])
     print(json.dumps(result))
 
 
