@@ -222,3 +222,40 @@ def test_search_recovers_from_a_failing_start():
                      on_error="penalise")
     assert r.start_objective > 1e3 and not r.start_spec_met
     assert r.spec_met and r.weights["kp1"] >= 2.0
+
+
+def test_rejections_with_an_excess_are_penalised_in_proportion():
+    """A rejection saying by how much (a certificate's radius over its margin) costs more the
+    further out it is, so the search walks out of a rejected start; without the excess the
+    same rejections cost alike."""
+    h = Harness()
+
+    class Rejected(RuntimeError):
+        def __init__(self, excess):
+            super().__init__("rejected")
+            self.excess = excess
+
+    def certified_above(w):
+        if w["kp1"] < 2.0:
+            raise Rejected(2.0 - w["kp1"])
+        return h(w)
+
+    seen = []
+
+    def record(w):
+        try:
+            return certified_above(w)
+        except Rejected as exc:
+            seen.append(exc.excess)
+            raise
+
+    r = tune_weights(record, LOOP_SPEC, START, BOUNDS, max_evaluations=40, on_error="penalise")
+    assert seen and not r.start_spec_met
+    assert r.weights["kp1"] >= 2.0 and math.isfinite(r.objective) and r.objective < 1e3
+    costs = {}
+    for ex in (0.1, 1.0):
+        def at(w, ex=ex):
+            raise Rejected(ex)
+        costs[ex] = tune_weights(at, LOOP_SPEC, START, BOUNDS, max_evaluations=1,
+                                 on_error="penalise").objective
+    assert costs[1.0] > costs[0.1]

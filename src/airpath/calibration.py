@@ -95,7 +95,12 @@ def step_response_metrics(df: pd.DataFrame, desired: dict[str, DesiredResponse],
 
 
 class UnstableLoop(RuntimeError):
-    """The stability certificate rejected a weight set (the search penalises it)."""
+    """The stability certificate rejected a weight set; ``excess`` = radius - margin (the
+    search penalises it in proportion)."""
+
+    def __init__(self, message: str, excess: float):
+        super().__init__(message)
+        self.excess = float(excess)
 
 
 def plant_linearizations(params: EngineParams, maps: OperatingMaps, points, dt_s: float,
@@ -150,7 +155,8 @@ def make_evaluate(params: EngineParams, cases: list[StepCase],
         if linearizations:
             rho = closed_loop_radius(make_controller(weights), linearizations)
             if not rho < radius_margin:
-                raise UnstableLoop(f"closed-loop spectral radius {rho:.5f} >= {radius_margin}")
+                raise UnstableLoop(f"closed-loop spectral radius {rho:.5f} >= {radius_margin}",
+                                   rho - radius_margin if np.isfinite(rho) else 1.0)
         per_point: dict[tuple, dict] = {}
         for c in cases:
             df = run_closed_loop(params, c.traj, make_controller(weights), dt_s, substeps,

@@ -144,7 +144,7 @@ class RateBasedMPC:
         self.scaling = sc = default_scaling(cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max)
         self._lin_sx = cfg.slack_linear_weight * sc.sx
         self.qp = q = SparseQPStructure(lay, self.N, cfg.x_min, cfg.x_max, cfg.u_min,
-                                        cfg.u_max, sc)
+                                        cfg.u_max, sc, cfg.prestabilise)
         self._u_min = np.asarray(cfg.u_min, float)
         self._u_max = np.asarray(cfg.u_max, float)
         n = lay.n_xi

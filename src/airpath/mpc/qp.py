@@ -106,7 +106,7 @@ class SparseQPStructure:
     """
 
     def __init__(self, layout: RateLayout, N: int, x_min, x_max, u_min, u_max,
-                 scaling: Scaling):
+                 scaling: Scaling, prestabilise: bool = False):
         if N <= max(max(layout.L), layout.L_f) + layout.na:
             raise ValueError(f"horizon {N} too short for the structure {layout.structure.spec}")
         self.layout = lay = layout
@@ -170,8 +170,9 @@ class SparseQPStructure:
                 row = self.r_def + NU * j + c
                 Am.add(row, self.v_col(j, c), par=self.phi_sv + c, coef=1.0)
                 put(row, self._du(c, j), -1, -1.0)
-                for s, ex in enumerate(self._xi(j)):
-                    put(row, ex, self.phi_K + nxi * c + s, -1.0)
+                if prestabilise:   # K0 = 0 otherwise: no pattern entries for it
+                    for s, ex in enumerate(self._xi(j)):
+                        put(row, ex, self.phi_K + nxi * c + s, -1.0)
         for j in range(N):
             for c in range(NU):
                 Am.add(self.r_u + NU * j + c, self.u_col(j, c), const=1.0)

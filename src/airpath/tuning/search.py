@@ -379,9 +379,12 @@ def tune_weights(
         except Exception as exc:
             if on_error == "raise":
                 raise
-            # Worse than any response the loop produced: every term failed twice over.
+            # Worse than any response the loop produced: every term failed twice over; a
+            # rejection that says by how much (``excess`` >= 0, e.g. a spectral radius over
+            # its margin) is penalised in proportion, so the search can still walk out of it.
             metrics = {"error": repr(exc)}
-            v = 2.0 * CAP * n_worst_terms[0]
+            excess = float(getattr(exc, "excess", 0.0))
+            v = 2.0 * CAP * n_worst_terms[0] * (1.0 + 1e3 * max(excess, 0.0))
             bd = ObjectiveBreakdown(CAP + spec.big_m * v, CAP, v, False, 0, 0, ())
         n_worst_terms[0] = max(n_worst_terms[0], bd.n_terms)
         if n_margins[0] == 0 and bd.terms:  # the constraint size, from the first success
