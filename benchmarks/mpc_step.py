@@ -16,14 +16,15 @@ Model C) in deviation form around x_ss(rho), u_ss(rho), with model mismatch: B 2
 the lag-one A's diagonal 2 % slower (1 - a -> 0.98 (1 - a)). The weights switch by speed
 region through step(weights=...). Optional sensor noise (--noise: the estimator's
 measurement_std). The timed work is the whole mpc.step() call (Kalman update and prediction,
-LPV interpolation, terminal DARE and matrix update each step (model_refresh_tol 0), QP vectors,
+LPV interpolation, terminal DARE and matrix update when rho moved (config's model_refresh_tol),
+QP vectors,
 LQR warm start, OSQP solve and read-out), measured with perf_counter_ns around the call, after
 a warm-up that runs every code path once (numba compile / cache load).
 
-Named baseline "osqp_setup_each_step", interleaved in the same loop: right after each controller
-step, the very QP the controller has just solved (copies of its P, A, q, l, u values and
-patterns, and cfg.osqp_settings) is assembled as scipy CSC, set up in a NEW osqp.OSQP() and
-solved cold; that assembly, setup and solve is timed. Reported: its median/p99, the ratio
+Named baseline "osqp_setup_each_step", in the same process: the very QP the controller solved
+at each step (copies of its P, A, q, l, u values and patterns, and cfg.osqp_settings, recorded
+untimed) is, after the loop, assembled as scipy CSC, set up in a NEW osqp.OSQP() and solved
+cold; that assembly, setup and solve is timed. Reported: its median/p99, the ratio
 baseline median / controller median (speedup_vs_baseline) and the first-move difference
 between the two solutions (the controller's in-place updates and exact LQR warm start against
 a fresh setup from zero). Where the two differ by more than 0.1 %, up to --exact-check of those
@@ -43,7 +44,8 @@ from a reachable state; a step whose QP OSQP did not solve within its iteration 
 (StepDiagnostics.fallback): sweep_failure_rate = fallbacks / steps; the first fallbacks are
 listed with their weights, point, step and status.
 
---refresh-tol T (> 0): the main loop again with model_refresh_tol = T (the refresh shortcut),
+--refresh-tol T (default 0, the study's refresh every step): the main loop again with
+model_refresh_tol = T when T differs from the config's (the refresh shortcut's effect),
 its time and tracking against the every-step refresh. --only-main: the main loop alone.
 The last line printed is JSON.
 """
@@ -211,17 +213,25 @@ def stats(t_ms):
 
 
 # -- the baseline: the controller's QP, a new OSQP problem each step ---------------------------
-def baseline_solve(mpc: RateBasedMPC, settings=None):
-    """Set up the QP the controller has just solved in a new OSQP problem and solve it cold.
+def snapshot(mpc: RateBasedMPC) -> dict:
+    """Copies of the QP the controller has just solved (values, patterns, vectors)."""
+    q = mpc.qp
+    return dict(Px=mpc._Px.copy(), Ax=mpc._Ax.copy(), q=mpc._q.copy(), l=mpc._l.copy(),
+                u=mpc._u.copy(), qp=q, su=mpc.scaling.su, u_min=mpc.cfg.u_min,
+                u_max=mpc.cfg.u_max, settings=mpc.cfg.osqp_settings)
+
+
+def baseline_solve(snap: dict, settings=None):
+    """Set up a recorded QP (``snapshot``) in a new OSQP problem and solve it cold.
 
     Returns (milliseconds of CSC assembly + setup + solve, u_0 (2,) [%], solved, iterations).
-    settings: OSQP settings (default: the controller's, mpc.cfg.osqp_settings).
+    settings: OSQP settings (default: the controller's).
     """
-    q = mpc.qp
-    Px, Pi, Pp = mpc._Px.copy(), q.P_indices.copy(), q.P_indptr.copy()
-    Ax, Ai, Ap = mpc._Ax.copy(), q.A_indices.copy(), q.A_indptr.copy()
-    qv, lo, hi = mpc._q.copy(), mpc._l.copy(), mpc._u.copy()
-    settings = dict(mpc.cfg.osqp_settings if settings is None else settings)
+    q = snap["qp"]
+    Px, Pi, Pp = snap["Px"].copy(), q.P_indices.copy(), q.P_indptr.copy()
+    Ax, Ai, Ap = snap["Ax"].copy(), q.A_indices.copy(), q.A_indptr.copy()
+    qv, lo, hi = snap["q"].copy(), snap["l"].copy(), snap["u"].copy()
+    settings = dict(snap["settings"] if settings is None else settings)
     t = time.perf_counter_ns()
     P = sp.csc_matrix((Px, Pi, Pp), shape=(q.n, q.n))
     A = sp.csc_matrix((Ax, Ai, Ap), shape=(q.m, q.n))
@@ -230,7 +240,7 @@ def baseline_solve(mpc: RateBasedMPC, settings=None):
     res = prob.solve(raise_error=False)
     t_ms = (time.perf_counter_ns() - t) * 1e-6
     ok = int(res.info.status_val) == _SOLVED
-    u0 = (np.clip(res.x[q.iu:q.iu + 2] * mpc.scaling.su, mpc.cfg.u_min, mpc.cfg.u_max) if ok
+    u0 = (np.clip(res.x[q.iu:q.iu + 2] * snap["su"], snap["u_min"], snap["u_max"]) if ok
           else np.full(2, np.nan))
     return t_ms, u0, ok, int(res.info.iter)
 
@@ -247,7 +257,7 @@ def warm_up(mpc: RateBasedMPC, loc, speed, fuel, baseline=False):
         for _ in range(10):
             mpc.step(x, r, u, speed, f, weights=w)
             if baseline:
-                baseline_solve(mpc)
+                baseline_solve(snapshot(mpc))
 
 
 def exact_settings(cfg: MPCConfig) -> dict:
@@ -261,7 +271,8 @@ def closed_loop(lpv, cfg, speed, fuel, offsets, baseline=False, noise=False, see
                 exact_max=0, exact_tol_pct=0.1):
     """The controller on the LPV plant. Returns a dict of per-step arrays and counters.
 
-    baseline: solve each step's QP with baseline_solve right after the controller step;
+    baseline: record each step's QP (untimed) and, after the loop, solve every one with
+    baseline_solve (so the controller's timing does not share its caches with the baseline);
     exact_max: also solve (untimed) up to this many of the QPs where the two first moves differ
     by more than exact_tol_pct [%] to 1e-9, to tell which of the two is off.
     """
@@ -285,6 +296,7 @@ def closed_loop(lpv, cfg, speed, fuel, offsets, baseline=False, noise=False, see
     out = {k: np.zeros(T) for k in ("t_ms", "iters", "refreshed", "fallback")}
     out.update(x=np.zeros((T, 2)), r=np.zeros((T, 2)), u=np.zeros((T, 2)))
     statuses = Counter()
+    snaps = []
     if baseline:
         out.update(base_ms=np.full(T, np.nan), base_u=np.full((T, 2), np.nan),
                    base_ok=np.zeros(T, bool), base_iters=np.zeros(T))
@@ -306,14 +318,16 @@ def closed_loop(lpv, cfg, speed, fuel, offsets, baseline=False, noise=False, see
         statuses[d.status] += 1
         out["x"][k], out["r"][k], out["u"][k] = x, r, u
         if baseline and d.status_val > 0:   # a QP was set up and solved this step
-            (out["base_ms"][k], out["base_u"][k], out["base_ok"][k],
-             out["base_iters"][k]) = baseline_solve(mpc)
-            if (len(out["exact"]) < exact_max and not d.fallback and out["base_ok"][k]
-                    and np.abs(out["base_u"][k] - u).max() > exact_tol_pct):
-                _, ue, ok_e, _ = baseline_solve(mpc, exact)
-                if ok_e:
-                    out["exact"].append((k, u.copy(), out["base_u"][k].copy(), ue))
+            snaps.append((k, snapshot(mpc), d.fallback))
         x = plant.step(u_full(u, fuel[k]), speed[k], fuel[k])
+    for k, snap, fell_back in snaps:
+        (out["base_ms"][k], out["base_u"][k], out["base_ok"][k],
+         out["base_iters"][k]) = baseline_solve(snap)
+        if (len(out["exact"]) < exact_max and not fell_back and out["base_ok"][k]
+                and np.abs(out["base_u"][k] - out["u"][k]).max() > exact_tol_pct):
+            _, ue, ok_e, _ = baseline_solve(snap, exact)
+            if ok_e:
+                out["exact"].append((k, out["u"][k].copy(), out["base_u"][k].copy(), ue))
     out["failures"] = mpc.failures
     out["lqr_exact"] = mpc.lqr_exact
     out["statuses"] = dict(statuses)
@@ -441,9 +455,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--noise", action="store_true",
                     help="sensor noise of the estimator's measurement_std in the main loop")
-    ap.add_argument("--refresh-tol", type=float, default=0.1,
-                    help="model_refresh_tol of the shortcut run (fraction of a grid cell); 0 "
-                         "skips it")
+    ap.add_argument("--refresh-tol", type=float, default=0.0,
+                    help="model_refresh_tol of the comparison run (fraction of a grid cell; "
+                         "default 0: every step); skipped when equal to the config's")
     ap.add_argument("--sweep-weights", type=int, default=200,
                     help="random weight sets of the sweep (x every grid point); 0 skips it")
     ap.add_argument("--sweep-steps", type=int, default=40, help="steps of each sweep loop")
@@ -479,8 +493,9 @@ def main(argv=None):
     print(f"OSQP settings: {cfg.osqp_settings}")
     with_base = not (args.no_baseline or args.only_main)
 
-    main_run = closed_loop(lpv, cfg, speed, fuel, offsets, baseline=with_base,
-                           noise=args.noise, seed=args.seed, exact_max=args.exact_check)
+    # Timed alone; the baseline's QPs are recorded in a second, identical (deterministic) loop,
+    # so that recording them does not share the timed steps' caches.
+    main_run = closed_loop(lpv, cfg, speed, fuel, offsets, noise=args.noise, seed=args.seed)
     st = stats(main_run["t_ms"])
     rm = tracking(main_run, 50)
     it = main_run["iters"]
@@ -500,6 +515,11 @@ def main(argv=None):
                   model_refresh_tol=cfg.model_refresh_tol)
 
     if with_base:
+        rec = closed_loop(lpv, cfg, speed, fuel, offsets, baseline=True, noise=args.noise,
+                          seed=args.seed, exact_max=args.exact_check)
+        assert np.array_equal(rec["u"], main_run["u"]), "the recording loop is not the same"
+        for key in ("base_ok", "base_ms", "base_u", "base_iters", "exact"):
+            main_run[key] = rec[key]
         ok = main_run["base_ok"]
         bt = main_run["base_ms"][np.isfinite(main_run["base_ms"])]
         bst = stats(bt)
@@ -546,7 +566,7 @@ def main(argv=None):
         print(json.dumps(result))
         return
 
-    if args.refresh_tol > 0:
+    if args.refresh_tol != cfg.model_refresh_tol:
         sc_run = closed_loop(lpv, replace(cfg, model_refresh_tol=args.refresh_tol), speed, fuel,
                              offsets, noise=args.noise, seed=args.seed)
         sst = stats(sc_run["t_ms"])

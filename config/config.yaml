@@ -118,7 +118,9 @@ mpc:                           # the study's rate-based MPC (Section III)
   u_min: [0.0, 0.0]            # hard input bounds: EGR [% open], VGT [% closed]
   u_max: [100.0, 100.0]
   slack_weight: 1.0e+4         # mu on eps' eps
-  model_refresh_tol: 0.0       # refresh A, B, P only when rho moved this fraction of a cell
+  model_refresh_tol: 0.1       # refresh A, B, P only when rho moved this fraction of a cell
+                               # (20 rpm, 1 mm3): 18 % of the benchmark's steps; tracking
+                               # -0.1 / +0.2 % vs every step (benchmarks/mpc_step.py)
   osqp: {}                     # overrides of the real-time OSQP defaults (airpath.mpc.config)
   structure: delayed           # prediction model: delayed (transport delays and lags of the
                                # identified models) | first_order (the study's)

@@ -18,12 +18,13 @@ from airpath.errors import InputError
 # bound ranges, model rows 300 times tighter, cost scaled per step). Each step starts OSQP at
 # the saturated LQR plan: when no bound is active this is the optimum with its exact duals and
 # OSQP stops at its first check, without polishing. Otherwise one polish on the guessed active
-# set makes the first move exact for a few tenths of a ms; alpha 1.6; the residual-only test
-# (no duality-gap test) every 5 iterations; adaptive rho every 50. OSQP's own Ruiz scaling is
-# off: the problem is scaled already, and OSQP would redo the equilibration on every matrix
-# update. The cap (400 iterations, about 3 ms) bounds the worst case well inside the 20 ms
-# period (the sweep's worst solve needs about 170); a capped solve falls back safely. No time
-# limit: a wall-clock cap would make results depend on the machine's load.
+# set makes the first move exact, with one refinement step (OSQP's default three cost 0.03 ms
+# more on the benchmark's median and changed no move); alpha 1.6; the residual-only test (no
+# duality-gap test) every 5 iterations; adaptive rho every 50. OSQP's own Ruiz scaling is off:
+# the problem is scaled already, and OSQP would redo the equilibration on every matrix update.
+# The cap (400 iterations, about 3 ms) bounds the worst case well inside the 20 ms period (the
+# sweep's worst solve needs about 400 at the most extreme weights); a capped solve falls back
+# safely. No time limit: a wall-clock cap would make results depend on the machine's load.
 DEFAULT_OSQP: dict[str, Any] = {
     "eps_abs": 1e-3,
     "eps_rel": 1e-3,
@@ -38,6 +39,7 @@ DEFAULT_OSQP: dict[str, Any] = {
     "scaling": 0,
     "rho": 0.1,
     "alpha": 1.6,
+    "polish_refine_iter": 1,
 }
 _OSQP_KEYS = set(DEFAULT_OSQP) | {
     "sigma", "eps_prim_inf", "eps_dual_inf", "scaled_termination", "adaptive_rho_fraction",

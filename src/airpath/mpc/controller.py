@@ -25,9 +25,11 @@ from airpath.mpc.kernels import (
     exact_duals,
     fill_rhs,
     interp_model,
+    known_values,
     lqr_rollout,
     read_solution,
     refresh_values,
+    shift_history,
     shift_state_bounds,
 )
 from airpath.mpc.layout import RateLayout
@@ -338,27 +340,14 @@ class RateBasedMPC:
         self._y_prev = y
 
     def _known_values(self, r_k, u_bar, df0):
-        lay, w = self.layout, self._w
-        w[0:2] = self._eta[:2]
-        w[2:4] = r_k
-        w[4:6] = u_bar
-        w[6:6 + 2 * lay.na] = self._eta[2:]
-        o = 6 + 2 * lay.na
-        for qq in range(2):
-            L = lay.L[qq]
-            w[o:o + L] = self._du_hist[qq, :L]
-            o += L
-        if lay.L_f >= 0:
-            w[o] = df0
-            w[o + 1:o + 1 + lay.L_f] = self._df_hist[:lay.L_f]
-        return w
+        lay = self.layout
+        known_values(self._eta, r_k, u_bar, self._du_hist, self._df_hist, df0, lay.na,
+                     lay.L[0], lay.L[1], lay.L_f, self._w)
+        return self._w
 
     def _remember(self, u_k, u_bar, u_ff_k, df0, x_k):
         """Shift the move and fuel registers and predict eta_{k+1} with the model at rho_k."""
-        self._du_hist[:, 1:] = self._du_hist[:, :-1]
-        self._du_hist[:, 0] = u_k - u_bar
-        self._df_hist[1:] = self._df_hist[:-1]
-        self._df_hist[0] = df0
+        shift_history(self._du_hist, u_k - u_bar, self._df_hist, df0)
         if self.cfg.estimator.kind == "kalman":
             kf_predict(self._eta, self._P_eta, self._phi, self.layout.na, self._reg_q,
                        self._reg_l, self._du_hist, self._df_hist, self._q_w)

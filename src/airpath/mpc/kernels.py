@@ -319,3 +319,41 @@ def read_solution(z, N, iu, ie, su, sx, u_bar, u_lo, u_hi, x_lo, x_hi, tol, plan
     if not (np.isfinite(e0) and np.isfinite(e1)):
         finite = False
     return finite, n_u, n_x
+
+
+@njit(cache=True)
+def known_values(eta, r, u_bar, du_hist, df_hist, df0, na, L0, L1, L_f, w):
+    """The known values w (layout.RateLayout) of this step, in place: x_0 = x_hat, r, u_bar,
+    dx_hat (2 na), the move registers du_{q, -1..-L_q} (du_hist[q, 0..L_q-1]) and the fuel
+    changes df_0 (measured now), df_{-1..-L_f} (df_hist[0..L_f-1])."""
+    w[0] = eta[0]
+    w[1] = eta[1]
+    w[2] = r[0]
+    w[3] = r[1]
+    w[4] = u_bar[0]
+    w[5] = u_bar[1]
+    for i in range(2 * na):
+        w[6 + i] = eta[2 + i]
+    o = 6 + 2 * na
+    for t in range(L0):
+        w[o + t] = du_hist[0, t]
+    o += L0
+    for t in range(L1):
+        w[o + t] = du_hist[1, t]
+    o += L1
+    if L_f >= 0:
+        w[o] = df0
+        for t in range(L_f):
+            w[o + 1 + t] = df_hist[t]
+
+
+@njit(cache=True)
+def shift_history(du_hist, dv, df_hist, df0):
+    """Registers one step on: du_hist[:, 0] = dv (2,) the move just applied, df_hist[0] = df0."""
+    for q in range(2):
+        for t in range(du_hist.shape[1] - 1, 0, -1):
+            du_hist[q, t] = du_hist[q, t - 1]
+        du_hist[q, 0] = dv[q]
+    for t in range(df_hist.shape[0] - 1, 0, -1):
+        df_hist[t] = df_hist[t - 1]
+    df_hist[0] = df0
