@@ -705,13 +705,18 @@ def test_tuning_weights(study):
         pair = study.parquet(f"tuning/pairs/{row.model}_{int(row.region)}.parquet").iloc[0]
         assert np.allclose(row[WEIGHTS].to_numpy(float), pair[WEIGHTS].to_numpy(float)), (
             f"{where}: {row.model}/{int(row.region)} differs from its pair file")
-    # The stability certificate of every tuned region (docs/mpc-stability-certificate.md).
-    check_columns(df, ["closed_loop_spectral_radius_max", "stability_margin"], where)
+    # The stability certificate of every tuned region (docs/mpc-stability-certificate.md): a
+    # finite radius at every region with grid points, and `certified` exactly when it is below
+    # the margin (which is below 1).
+    check_columns(df, ["closed_loop_spectral_radius_max", "stability_margin", "certified"], where)
     tuned = df[df.points != "none"]
     rho = tuned.closed_loop_spectral_radius_max.to_numpy(float)
-    assert np.all(np.isfinite(rho)) and np.all(rho < 1.0), (
-        f"{where}: closed_loop_spectral_radius_max >= 1 or missing: "
-        f"{tuned[['model', 'region', 'closed_loop_spectral_radius_max']].to_dict('records')}")
+    margin = tuned.stability_margin.to_numpy(float)
+    assert np.all(np.isfinite(rho)) and np.all(rho > 0), f"{where}: radius missing"
+    assert np.all((margin > 0.99) & (margin < 1.0)), f"{where}: stability_margin {margin}"
+    assert np.array_equal(tuned.certified.to_numpy(bool), rho < margin), (
+        f"{where}: certified differs from radius < margin")
+    assert not df[df.points == "none"].certified.any(), f"{where}: an empty region certified"
 
 
 def pi_in_dag(dag) -> bool:

@@ -60,6 +60,7 @@ def main(log, smk):
             row["q_x_egr"] = mpc_weights(row, tun["x_egr_scale"]).q_x_egr
             row["closed_loop_spectral_radius_max"] = np.nan   # no grid point to certify
             row["stability_margin"] = stability_margin(tun["certificate"]["slowest_mode_s"], dt)
+            row["certified"] = False
         write_parquet(pd.DataFrame([row]), smk.output[0])
         return
     log.info("%s, region %d, points %s", family, region,
@@ -81,6 +82,8 @@ def main(log, smk):
         row["closed_loop_spectral_radius_max"] = closed_loop_radius(
             make_controller(result.weights), lins)
         row["stability_margin"] = stability_margin(tun["certificate"]["slowest_mode_s"], dt)
+        # Certified: the loop is stable with the margin at every grid point of the region.
+        row["certified"] = bool(row["closed_loop_spectral_radius_max"] < row["stability_margin"])
     log.info("result: %s", row)
     write_parquet(pd.DataFrame([row]), smk.output[0])
 
