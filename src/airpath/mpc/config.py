@@ -23,7 +23,8 @@ from airpath.errors import InputError
 # duality-gap test) every 5 iterations; adaptive rho every 50. OSQP's own Ruiz scaling is off:
 # the problem is scaled already, and OSQP would redo the equilibration on every matrix update.
 # The cap (400 iterations, about 3 ms) bounds the worst case well inside the 20 ms period (the
-# benchmark's sweep of 792,000 QPs needs at most 325); a capped solve falls back safely. No time limit: a wall-clock cap would make results depend on the machine's load.
+# benchmark's sweep of 792,000 QPs needs at most 325); a capped solve falls back safely. No
+# time limit: a wall-clock cap would make results depend on the machine's load.
 DEFAULT_OSQP: dict[str, Any] = {
     "eps_abs": 1e-3,
     "eps_rel": 1e-3,
