@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from airpath.calibration import closed_loop_radius, plant_linearizations, stability_margin
-from airpath.closed_loop import run_closed_loop, step_trajectory
+from airpath.closed_loop import actuator_travel, run_closed_loop, step_trajectory
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.engine.steady_state import equilibrium
 from airpath.mpc import DEFAULT_OSQP, MPCConfig, MPCWeights
@@ -32,8 +32,8 @@ def tip(params, study, weights, f0, f1):
 
 
 def travel_pct_per_s(df, last_s=5.0):
-    tail = df[df.t_s > df.t_s.max() - last_s]
-    return np.abs(np.diff(tail[["u_egr_pct", "u_vgt_pct"]].to_numpy(), axis=0)).sum(0) / last_s
+    t = actuator_travel(df[df.t_s >= df.t_s.max() - last_s])
+    return np.array([t["travel_u_egr_pct_per_s"], t["travel_u_vgt_pct_per_s"]])
 
 
 @pytest.mark.parametrize("f0, f1", [(LOW, HIGH), (HIGH, LOW)])

@@ -168,6 +168,14 @@ def tracking_errors(df: pd.DataFrame, ddof: int = 1) -> dict[str, float]:
             "std_abs_err_x_egr": float(e_x.std(ddof=ddof))}
 
 
+def actuator_travel(df: pd.DataFrame) -> dict[str, float]:
+    """Actuator travel per actuator: sum |u_k - u_{k-1}| over the run / its duration [%/s]."""
+    t = df["t_s"].to_numpy(float)
+    span = float(t[-1] - t[0]) if t.size > 1 else float("nan")
+    return {f"travel_{c}_per_s": float(np.abs(np.diff(df[c].to_numpy(float))).sum() / span)
+            for c in ("u_egr_pct", "u_vgt_pct")}
+
+
 def step_trajectory(maps, speed_rpm: float, fuel_from_mm3: float, fuel_to_mm3: float,
                     t_before_s: float, t_after_s: float, dt_s: float) -> pd.DataFrame:
     """A fuel step at constant speed with set-points and feed-forward from the maps

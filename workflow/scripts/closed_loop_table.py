@@ -9,7 +9,7 @@ from airpath.report.tables import closed_loop_table
 
 def main(log, smk):
     runs = {Path(p).stem: read_parquet(p, ["p_im_bar", "x_egr", "p_im_trg_bar", "x_egr_trg",
-                                           "solve_time_ms", "u_egr_pct", "u_vgt_pct"])
+                                           "solve_time_ms", "u_egr_pct", "u_vgt_pct", "t_s"])
             for p in smk.input}
     table = closed_loop_table(smk.wildcards.cycle, runs, smk.params.mpc)
     log.info("\n%s", table.to_string())

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from airpath.closed_loop import tracking_errors
+from airpath.closed_loop import actuator_travel, tracking_errors
 
 ERROR_COLUMNS = ("mean_abs_err_p_im_bar", "mean_abs_err_x_egr", "std_abs_err_p_im_bar",
                  "std_abs_err_x_egr")
@@ -32,7 +32,8 @@ def closed_loop_table(cycle: str, runs: dict[str, pd.DataFrame], bounds: dict,
                       reference: str = "mpc_A", ddof: int = 1) -> pd.DataFrame:
     """One row per controller: tracking error statistics (|x - r| of the true plant states),
     their change against ``reference`` in %, controller step times (median, p99, max [ms]),
-    QP iterations, QP failures (fallback steps) and constraint violations."""
+    QP iterations, QP failures (fallback steps), constraint violations and actuator travel
+    (travel_u_egr_pct_per_s, travel_u_vgt_pct_per_s: sum |du| over the window / its duration)."""
     rows = []
     for name, df in runs.items():
         row = {"cycle": cycle, "controller": name, "n_samples": len(df)}
@@ -45,6 +46,7 @@ def closed_loop_table(cycle: str, runs: dict[str, pd.DataFrame], bounds: dict,
                    max_slack=float(df.slack.max()))
         row.update(constraint_violations(df, bounds["x_min"], bounds["x_max"], bounds["u_min"],
                                          bounds["u_max"]))
+        row.update(actuator_travel(df))
         rows.append(row)
     table = pd.DataFrame(rows)
     if reference in runs:
