@@ -315,3 +315,25 @@ def test_structure_and_range_findings_follow_the_table():
     # findings 2/3 are evaluated per structure
     assert sum(f.id == "2" and "delayed structure" in f.claim for f in
                model_validation_findings({"whtc": _validation_rows(0.008, 0.5)})) == 1
+
+
+def test_deviations_follow_the_config():
+    """The report's deviations say what this run does: a setting back at the study's choice
+    reads "as the study", and the cycles listed are the configured ones."""
+    from airpath.report.deviations import deviations
+
+    cfg = {"mpc": {"structure": "delayed", "fuel_disturbance": True,
+                   "estimator": {"kind": "kalman"}, "model_refresh_tol": 0.1},
+           "cycles": {"whtc": {}}, "engine": {"displacement_l": 4.5}}
+    d = deviations(cfg).set_index("topic")["this run"]
+    assert d["validation cycles (Table I)"] == "WHTC"
+    assert "delays" in d["prediction model structure"]
+    assert "Kalman" in d["state fed to the QP"]
+    study = {"mpc": {"structure": "first_order", "fuel_disturbance": False,
+                     "estimator": {"kind": "difference"}, "model_refresh_tol": 0.0},
+             "cycles": {"ftp": {}, "whtc": {}}}
+    s = deviations(study).set_index("topic")["this run"]
+    for topic in ("prediction model structure", "Model C's fuel input", "state fed to the QP",
+                  "model refresh"):
+        assert s[topic] == "as the study", topic
+    assert s["validation cycles (Table I)"] == "FTP, WHTC"

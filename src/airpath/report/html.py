@@ -23,6 +23,7 @@ import pandas as pd
 import yaml
 
 from airpath.io import read_parquet
+from airpath.report.deviations import deviations
 from airpath.report.findings import STEP_COLUMNS, Finding, study_findings
 
 PACKAGES = ("airpath", "snakemake", "numpy", "scipy", "pandas", "pyarrow", "osqp", "sysidentpy",
@@ -265,7 +266,8 @@ def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame
               for v in ("holds", "does not hold", "not tested")}
     cycles = ", ".join(c.upper() for c in sorted(config.get("cycles", {}))) or "none"
     toc = "".join(f'<li><a href="#{a}">{t}</a></li>' for a, t in (
-        ("findings", "Findings"), ("tables", "Tables"), ("figures", "Figures"),
+        ("findings", "Findings"), ("deviations", "Deviations from the study"),
+        ("tables", "Tables"), ("figures", "Figures"),
         ("config", "Config"), ("versions", "Package versions"), ("run-times", "Run times")))
     parts = [
         "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
@@ -288,6 +290,8 @@ def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame
         "from its Tables I-III and Section V.</p>",
         findings_table(findings),
         ecu_note(tables, float(config.get("numerics", {}).get("dt_control_s", 0.02)) * 1e3),
+        "<h2 id=deviations>Deviations from the study</h2>",
+        html_table(deviations(config)),
         "<h2 id=tables>Tables</h2>",
     ]
     if not tables:

@@ -1,0 +1,54 @@
+"""Where this run differs from the study, and why: one row per topic, read from the config so
+that the report's list stays true when a setting changes (a setting back at the study's
+choice says so)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import pandas as pd
+
+COLUMNS = ("topic", "study", "this run", "why")
+
+
+def deviations(config: Mapping) -> pd.DataFrame:
+    """The deviations and limitations of a run with ``config`` (the workflow's config)."""
+    mpc = config.get("mpc", {})
+    cycles = sorted(config.get("cycles", {}))
+    est = (mpc.get("estimator") or {}).get("kind", "kalman")
+    rows = [
+        ("engine model", "GT-Power model of a production diesel engine",
+         "open mean-value model (Wahlstrom-Eriksson), rescaled to 4 cylinders and "
+         f"{config.get('engine', {}).get('displacement_l', '?')} L, with wall temperatures",
+         "no proprietary engine simulator is needed (README: the engine)"),
+        ("validation cycles (Table I)", "FTP and WHTC",
+         ", ".join(c.upper() for c in cycles) or "none",
+         "the US heavy-duty FTP table is not shipped (no faithful copy exists here)"),
+        ("prediction model structure", "first order: x+ = A x + B u",
+         "as the study" if mpc.get("structure", "delayed") == "first_order" else
+         "per-input transport delays and taps, chosen on validation data",
+         "the plant's EGR and VGT delays limit stiff loops (docs/model-structure.md, "
+         "docs/mpc-delay-aware.md)"),
+        ("Model C's fuel input", "fuel column of B (inert: scheduled on the current fuel)",
+         "measured fuel change as a disturbance" if mpc.get("fuel_disturbance", True)
+         else "as the study", "report finding F"),
+        ("state fed to the QP", "measured x_k and x_k - x_{k-1}",
+         "as the study" if est == "difference" else "Kalman filter on the rate model",
+         "sensor noise made the QP plan against differenced noise "
+         "(docs/mpc-state-estimate.md)"),
+        ("model refresh", "A, B and the terminal cost every step",
+         "as the study" if not mpc.get("model_refresh_tol", 0.0) else
+         f"when rho moved {mpc.get('model_refresh_tol')} of a grid cell",
+         "the benchmark's step time; tracking changed by 0.2 %"),
+        ("QP solver", "MPCTools, offline", "OSQP, built once and updated in place, exact "
+         "LQR warm start", "real-time evidence (docs/mpc-qp-conditioning.md)"),
+        ("calibration", "by hand, per region", "automatic search per region and model on "
+         "fuel steps, with a stability certificate", "reproducible; "
+         "docs/mpc-stability-certificate.md"),
+        ("feed-forward (limitation)", "production maps",
+         "the exact steady-state inverse of the set-point maps on the nominal engine",
+         "flatters feed-forward only on the nominal engine"),
+        ("operating range (limitation)", "—", "about half of the WHTC's first 600 s at the "
+         "fuel grid's lowest node", "motoring and idle in the cycle"),
+    ]
+    return pd.DataFrame(rows, columns=list(COLUMNS))
