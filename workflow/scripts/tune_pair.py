@@ -67,9 +67,8 @@ def main(log, smk):
              [(p.speed_rpm, p.fuel_mm3) for p in points])
     lins = ()
     if family != "pi":   # the certificate is checked at every grid point of the region
-        nodes = [(s, f) for s, f, r in zip(table.speed_grid_rpm.repeat(table.fuel_grid_mm3.size),
-                                           np.tile(table.fuel_grid_mm3, table.speed_grid_rpm.size),
-                                           table.regions.ravel(), strict=True) if r == region]
+        nodes = table.to_frame().query("region == @region")[["speed_rpm", "fuel_mm3"]]
+        nodes = list(nodes.itertuples(index=False, name=None))
         lins = plant_linearizations(params, maps, nodes, dt, num["substeps"])
         log.info("certificate at %d grid points (margin %.6f)", len(lins),
                  stability_margin(tun["certificate"]["slowest_mode_s"], dt))

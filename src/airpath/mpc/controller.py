@@ -187,8 +187,7 @@ class RateBasedMPC:
         self._zeros_m = np.zeros(q.m)
         self._z_ws = np.zeros(q.n)
         self._w = np.zeros(lay.n_w)
-        # xi_0 = w[_xi_w] (then e -= r): the reference helper's index map, once.
-        self._xi_w = np.array([_xi_source(lay, s) for s in range(n)], dtype=np.int64)
+        self._xi_w = lay.xi_sources()   # xi_0 = w[_xi_w], then e -= r
         self._reg_q = np.array([qq for qq, _ in lay.regressors], dtype=np.int64)
         self._reg_l = np.array([ll for _, ll in lay.regressors], dtype=np.int64)
         self._n_eta = 2 + 2 * lay.na
@@ -574,18 +573,6 @@ class RateBasedMPC:
         Bc = np.column_stack([c for c, _ in cols])
         Dc = np.column_stack([u for _, u in cols])
         return Ac, Bc, Cc, Dc
-
-
-def _xi_source(lay: RateLayout, s: int) -> int:
-    """The known value w index that xi_0[s] reads (e: x_0, r is subtracted separately)."""
-    if s < 2 * lay.na:
-        return lay.w_dx(-(s // 2), s % 2)
-    for qq in range(2):
-        if lay.i_du[qq] <= s < lay.i_du[qq] + lay.L[qq]:
-            return lay.w_du(qq, -(s - lay.i_du[qq] + 1))
-    if lay.i_df <= s < lay.i_e:
-        return lay.w_df(-(s - lay.i_df))
-    return lay.w_x0(s - lay.i_e)
 
 
 def _vec2(v, name: str) -> np.ndarray:

@@ -200,21 +200,20 @@ class RateLayout:
         Q[self.i_e, self.i_e], Q[self.i_e + 1, self.i_e + 1] = q_e[0], q_e[1]
         return Q
 
-    def xi_from(self, w) -> np.ndarray:
-        """xi_0 (n_xi,) from the known values w (reference)."""
-        w = np.asarray(w, float)
-        xi = np.zeros(self.n_xi)
+    def xi_sources(self) -> np.ndarray:
+        """(n_xi,) the known value w index each entry of xi_0 reads (e: x_0, minus r)."""
+        src = np.empty(self.n_xi, dtype=np.int64)
         for a in range(self.na):
             for i in range(NX):
-                xi[NX * a + i] = w[self.w_dx(-a, i)]
+                src[NX * a + i] = self.w_dx(-a, i)
         for q in range(NU):
             for t in range(1, self.L[q] + 1):
-                xi[self.i_du[q] + t - 1] = w[self.w_du(q, -t)]
+                src[self.i_du[q] + t - 1] = self.w_du(q, -t)
         for t in range(self.L_f + 1):
-            xi[self.i_df + t] = w[self.w_df(-t)]
+            src[self.i_df + t] = self.w_df(-t)
         for i in range(NX):
-            xi[self.i_e + i] = w[self.w_x0(i)] - w[self.w_r(i)]
-        return xi
+            src[self.i_e + i] = self.w_x0(i)
+        return src
 
 
 class _Dense:
