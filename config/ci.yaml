@@ -59,17 +59,22 @@ tuning:
   t_before_s: 0.5
   t_after_s: 3.0
   x_egr_scale: 10.0            # an x_egr error of 0.01 weighs like 0.1 bar of p_im at priority 1
+  p_im_scale_bar: 0.1
+  cycle:
+    cycle: whtc
+    segment_s: [1200, 1800]
+    window_s: 6
+    warm_up_s: 1
+    n_windows: 1
   search:
     method: cobyqa
     max_evaluations: 6
     seed: 0
-    start_log10: {q_p_im: 1.0, x_egr_priority: 0.0, r_egr: -1.0, r_vgt: -1.0}
+    start_log10: {x_egr_priority: 0.0, r_egr: 1.0, r_vgt: 1.0}
     bounds_log10:
-      q_p_im: [-1.0, 4.0]        # 1/bar^2
-      x_egr_priority: [-1.0, 1.0]  # q_x_egr = q_p_im * priority * x_egr_scale^2: both stay in
-                                   # the cost (free, the search switched x_egr off in places)
-      r_egr: [-4.0, 2.0]
-      r_vgt: [-4.0, 2.0]
+      x_egr_priority: [-1.5, 1.0]
+      r_egr: [-1.0, 3.0]
+      r_vgt: [-1.0, 3.0]
   pi:                          # the production-style baseline, tuned the same way
     start_log10: {kp_vgt: 1.5, ki_vgt: 2.0, kp_egr: 2.0, ki_egr: 2.5}
     bounds_log10:

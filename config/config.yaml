@@ -148,17 +148,29 @@ tuning:                        # the study's Section IV, automated
   t_before_s: 0.5
   t_after_s: 5.0
   x_egr_scale: 10.0            # an x_egr error of 0.01 weighs like 0.1 bar of p_im at priority 1
+  p_im_scale_bar: 0.1          # the normalized search: q_p_im = 1 / 0.1^2, so r = 1 makes a
+                               # move of 1 % per sample cost like a 0.1 bar p_im error
+  cycle:                       # cycle data in the objective (docs/calibration-objective.md)
+    cycle: whtc
+    segment_s: [1200, 1800]    # the only part of a cycle the calibration sees; must be
+                               # disjoint from closed_loop.window_s (checked)
+    window_s: 16               # scored seconds per window, after
+    warm_up_s: 2               # unscored seconds (the loop starts at the equilibrium)
+    n_windows: 2               # per region: the windows with most samples in the region
+    weight: 1.0                # of the error ratio against feed-forward only's
+    travel_weight: 0.5         # per unit of actuator travel ratio above feed-forward's
+    travel_max_ratio: 2.0      # constraint: travel <= 2 x feed-forward's, per actuator
+    violation_weight: 10.0     # per mean soft-bound violation (0.1 bar, 0.01 x_egr units)
   search:
     method: cobyqa
     max_evaluations: 40
     seed: 0
-    start_log10: {q_p_im: 1.0, x_egr_priority: 0.0, r_egr: -1.0, r_vgt: -1.0}
+    start_log10: {x_egr_priority: 0.0, r_egr: 1.0, r_vgt: 1.0}
     bounds_log10:
-      q_p_im: [-1.0, 4.0]        # 1/bar^2
-      x_egr_priority: [-1.0, 1.0]  # q_x_egr = q_p_im * priority * x_egr_scale^2: both stay in
+      x_egr_priority: [-1.5, 1.0]  # q_x_egr = q_p_im * priority * x_egr_scale^2: both stay in
                                    # the cost (free, the search switched x_egr off in places)
-      r_egr: [-4.0, 2.0]
-      r_vgt: [-4.0, 2.0]
+      r_egr: [-1.0, 3.0]           # relative to q_p_im = 1 / p_im_scale_bar^2
+      r_vgt: [-1.0, 3.0]
   pi:                          # the production-style baseline, tuned the same way
     start_log10: {kp_vgt: 1.5, ki_vgt: 2.0, kp_egr: 2.0, ki_egr: 2.5}
     bounds_log10:

@@ -103,10 +103,16 @@ BAD = [
     ("x_min >= x_max", {"mpc": {"x_min": [4.0, 0.0]}}, "mpc.x_min[0]"),
     ("x_min == x_max (x_egr)", {"mpc": {"x_min": [0.9, 0.5]}}, "mpc.x_min[1]"),
     ("u_min >= u_max", {"mpc": {"u_min": [100.0, 0.0]}}, "mpc.u_min[0]"),
-    ("start weight above its bounds", {"tuning": {"search": {"start_log10": {"q_p_im": 5.0}}}},
-     "tuning.search.start_log10.q_p_im"),
+    ("start weight above its bounds", {"tuning": {"search": {"start_log10": {"r_egr": 5.0}}}},
+     "tuning.search.start_log10.r_egr"),
     ("start weight below its bounds", {"tuning": {"search": {"start_log10": {"r_vgt": -4.5}}}},
      "tuning.search.start_log10.r_vgt"),
+    ("a start without bounds", {"tuning": {"search": {"start_log10": {"q_p_im": 1.0}}}},
+     "tuning.search.bounds_log10"),
+    ("calibration segment overlapping the evaluation window",
+     {"tuning": {"cycle": {"segment_s": [500, 1100]}}}, "tuning.cycle"),
+    ("calibration on an unknown cycle", {"tuning": {"cycle": {"cycle": "ftp"}}},
+     "tuning.cycle.cycle"),
     ("idle speed below the grid", {"engine": {"idle_speed_rpm": 700}}, "engine.idle_speed_rpm"),
     ("idle speed at the grid's top", {"engine": {"idle_speed_rpm": 1400},
                                       "grid": {"speed_rpm": [800, 1400]}},
@@ -230,7 +236,7 @@ def test_numeric_field_walk_finds_the_schemas_numbers():
     names = {dotted(p) for p in NUMERIC_FIELDS}
     assert len(names) == len(NUMERIC_FIELDS) > 80, len(NUMERIC_FIELDS)
     for needed in ("mpc.slack_weight", "mpc.horizon", "engine.thermal.C_e_J_per_K",
-                   "grid.speed_rpm[0]", "tuning.search.start_log10.q_p_im",
+                   "grid.speed_rpm[0]", "tuning.search.start_log10.r_egr",
                    "tuning.search.bounds_log10.r_vgt[0]", "step_comparison.schedule[0].t_s",
                    "step_comparison.schedule[0].delta_fuel_mm3", "robustness.window_s[0]"):
         assert needed in names, f"{needed} not among the schema's numeric fields"
@@ -281,8 +287,8 @@ def snakemake(*args: str, env: dict | None = None) -> subprocess.CompletedProces
 
 @pytest.mark.parametrize("change,field", [
     pytest.param({"mpc": {"horizon": -5}}, "horizon", id="schema: negative horizon"),
-    pytest.param({"tuning": {"search": {"start_log10": {"q_p_im": 9.0}}}},
-                 "tuning.search.start_log10.q_p_im", id="check_config: start weight"),
+    pytest.param({"tuning": {"search": {"start_log10": {"r_egr": 9.0}}}},
+                 "tuning.search.start_log10.r_egr", id="check_config: start weight"),
     pytest.param({"mpc": {"slack_weight": float("nan")}}, "field 'mpc.slack_weight'",
                  id="check_finite: .nan"),
     pytest.param({"engine": {"thermal": {"C_e_J_per_K": float("inf")}}},

@@ -29,14 +29,18 @@ OUTPUT_NAMES = ("p_im", "x_egr")
 # The order of the searched values in the optimiser's vector (and of the weights' columns): fixed
 # here, never the config's key order, so the same values in any order tune alike.
 MPC_SEARCH_NAMES = ("q_p_im", "x_egr_priority", "r_egr", "r_vgt")
+# The normalized MPC search: q_p_im fixed at 1 / p_im_scale^2 (the cost is invariant to a common
+# factor of its weights but for the slack), the other three relative to it.
+MPC_NORMALIZED_NAMES = ("x_egr_priority", "r_egr", "r_vgt")
 PI_SEARCH_NAMES = ("kp_vgt", "ki_vgt", "kp_egr", "ki_egr")
+LIMIT_T90_FACTOR = 1.25   # "within 25 % of the limit's t90"
 
 
 def search_order(names) -> tuple[str, ...]:
     """``names`` (e.g. the keys of a start_log10 mapping) in the fixed order of the MPC or PI
     search when they are exactly its names, else sorted."""
     names = tuple(names)
-    for known in (MPC_SEARCH_NAMES, PI_SEARCH_NAMES):
+    for known in (MPC_SEARCH_NAMES, MPC_NORMALIZED_NAMES, PI_SEARCH_NAMES):
         if sorted(names) == sorted(known):
             return known
     return tuple(sorted(names))
@@ -136,6 +140,20 @@ def closed_loop_radius(controller: Controller, linearizations) -> float:
                for lin in linearizations)
 
 
+def integral_controllable(lin, model_gain: np.ndarray) -> bool:
+    """Whether offset-free control designed on a model with steady-state gain ``model_gain``
+    (2, >= 2; the EGR and VGT columns are used) can be stable on the plant linearization
+    ``lin``: every eigenvalue of G_plant(0) G_model(0)^-1 has a positive real part (integral
+    controllability; with one negative, no offset-free loop on this model is stable there,
+    whatever its weights)."""
+    n = lin.F.shape[0]
+    g_plant = lin.C @ np.linalg.solve(np.eye(n) - lin.F, lin.G)
+    g_model = np.asarray(model_gain, float)[:, :2]
+    if abs(np.linalg.det(g_model)) < 1e-300:
+        return False
+    return bool(np.all(np.linalg.eigvals(g_plant @ np.linalg.inv(g_model)).real > 0))
+
+
 def stability_margin(slowest_mode_s: float, dt_s: float) -> float:
     """The spectral radius a loop must stay below: a mode of time constant slowest_mode_s."""
     return float(np.exp(-dt_s / slowest_mode_s))
@@ -145,11 +163,21 @@ def make_evaluate(params: EngineParams, cases: list[StepCase],
                   make_controller: Callable[[dict[str, float]], Controller],
                   desired: dict[str, DesiredResponse], dt_s: float, substeps: int,
                   min_step: dict[str, float] | None = None, linearizations=(),
-                  radius_margin: float = 1.0):
+                  radius_margin: float = 1.0, cycle_windows=(), cycle_cfg=None,
+                  x_bounds=(None, None)):
     """evaluate(weights) for airpath.tuning.tune_weights: one closed-loop run per case; returns
-    [{output: {case: StepMetrics}} per point], the layout the search expects. With plant
-    linearizations, weights whose certified radius is >= radius_margin raise UnstableLoop
-    before any simulation (the search penalises them)."""
+    [{output: {case: StepMetrics}} per point], the layout the search expects, or with cycle
+    windows (airpath.tuning.cycle_score, their ``reference`` run of feed-forward only set) an
+    airpath.tuning.Evaluation with the windows' CycleScore. With plant linearizations, weights
+    whose certified radius is >= radius_margin raise UnstableLoop before any simulation (the
+    search penalises them)."""
+    from airpath.tuning.cycle_score import cycle_score, window_stats
+    from airpath.tuning.search import Evaluation
+
+    ff_stats = None
+    if cycle_windows:
+        ff_stats = window_stats([w.reference for w in cycle_windows], list(cycle_windows),
+                                *x_bounds, dt_s=dt_s)
 
     def evaluate(weights: dict[str, float]):
         if linearizations:
@@ -166,46 +194,122 @@ def make_evaluate(params: EngineParams, cases: list[StepCase],
                                         {o: {} for o in OUTPUT_NAMES})
             for o in OUTPUT_NAMES:
                 slot[o][c.case] = m[o]
-        return list(per_point.values())
+        steps = list(per_point.values())
+        if not cycle_windows:
+            return steps
+        runs = [run_closed_loop(params, w.traj, make_controller(weights), dt_s, substeps)
+                for w in cycle_windows]
+        stats = window_stats(runs, list(cycle_windows), *x_bounds, dt_s=dt_s)
+        return Evaluation(steps, cycle_score(stats, ff_stats, cycle_cfg))
 
     return evaluate
 
 
+def prepare_cycle_windows(params: EngineParams, traj: pd.DataFrame, region_of_sample,
+                          region: int, cycle_cfg, dt_s: float, substeps: int) -> list:
+    """The region's windows of the cycle segment (airpath.tuning.cycle_score.choose_windows),
+    each with feed-forward only's run over it as its reference."""
+    from airpath.closed_loop import FeedForwardOnly
+    from airpath.engine.torque import cycle_window
+    from airpath.tuning.cycle_score import choose_windows, tracking_activity
+
+    # Feed-forward only over the segment (cheap): the windows go where it tracks worst.
+    seg = cycle_window(traj, cycle_cfg.segment_s)
+    ff = run_closed_loop(params, seg, FeedForwardOnly(), dt_s, substeps)
+    activity = np.zeros(len(traj))
+    i0 = int(np.searchsorted(traj["t_s"].to_numpy(float), float(seg["t_s"].iloc[0]) - 1e-9))
+    activity[i0:i0 + len(seg)] = tracking_activity(ff)
+    windows = choose_windows(traj, region_of_sample, region, cycle_cfg, activity=activity)
+    for w in windows:
+        w.reference = run_closed_loop(params, w.traj, FeedForwardOnly(), dt_s, substeps)
+    return windows
+
+
+def limit_t90_targets(limits: pd.DataFrame | None, points: list[OperatingPoint],
+                      t90_max_s: dict[str, float], factor: float = LIMIT_T90_FACTOR
+                      ) -> dict[tuple[str, str, int], float]:
+    """The t90 target of each step where the plant's response limit (the response_limits
+    table: speed_rpm, fuel_mm3, case, output, t90_eff_s) shows the spec's cannot be reached:
+    {(output, case, point index): factor * the limit's effective t90} where that exceeds the
+    spec's t90_max_s[output]. The effective t90 grades a response that never settles beyond
+    90 % by how far it got (airpath.tuning.search), so a limit that does not reach 90 % still
+    gives a finite target."""
+    out: dict[tuple[str, str, int], float] = {}
+    if limits is None or limits.empty:
+        return out
+    for p_i, pt in enumerate(points):
+        sel = limits[(np.isclose(limits["speed_rpm"], pt.speed_rpm))
+                     & (np.isclose(limits["fuel_mm3"], pt.fuel_mm3))]
+        for r in sel.itertuples():
+            t_lim = float(r.t90_eff_s)
+            if np.isfinite(t_lim) and factor * t_lim > float(t90_max_s[r.output]):
+                out[(str(r.output), str(r.case), p_i)] = factor * t_lim
+    return out
+
+
 def result_row(model: str, region: int, result: TuningResult,
-               points: list[OperatingPoint]) -> dict:
+               points: list[OperatingPoint], spec=None) -> dict:
     """One row of results/tuning/weights.parquet: weights, achieved worst-case response times
-    and overshoots over the representative points, spec_met and search statistics."""
+    and overshoots over the representative points, spec_met (every scored step within the
+    plain ``spec``: t90 and overshoot), meets_spec_or_limit (within the search's spec, whose t90
+    targets are relaxed where the plant's response limit cannot reach the spec), the cycle
+    windows' statistics and search statistics."""
+    from airpath.tuning.search import Evaluation, objective
+
     row = {"model": model, "region": int(region)}
     row.update(result.weights)
+    metrics = result.metrics
+    cycle = None
+    if isinstance(metrics, Evaluation):
+        metrics, cycle = metrics.steps, metrics.cycle
     for o in OUTPUT_NAMES:
         for case in CASES:
-            ms = [p[o][case] for p in result.metrics if case in p[o]] if isinstance(
-                result.metrics, list) else []
+            ms = [p[o][case] for p in metrics if case in p[o]] if isinstance(
+                metrics, list) else []
             valid = [m for m in ms if m.valid]
             row[f"t90_{o}_{case}_s"] = max((m.t90_s for m in valid), default=np.nan)
             row[f"overshoot_{o}_{case}_pct"] = max((m.overshoot_pct for m in valid),
                                                    default=np.nan)
             row[f"sse_{o}_{case}_pct"] = max((abs(m.steady_state_error_pct) for m in valid),
                                              default=np.nan)
-    row.update(spec_met=bool(result.spec_met), objective=float(result.objective),
+    responded = isinstance(metrics, list)
+    spec_met = bool(result.spec_met)
+    if spec is not None and responded:
+        spec_met = bool(objective(metrics, spec).spec_met)
+    row.update(spec_met=spec_met, meets_spec_or_limit=bool(result.spec_met and responded),
+               objective=float(result.objective),
                tracking_error=float(result.tracking_error), violation=float(result.violation),
+               cycle_cost=float(result.breakdown.cycle_cost),
                start_objective=float(result.start_objective),
                start_spec_met=bool(result.start_spec_met),
                n_evaluations=int(result.n_evaluations), method=result.method,
                points=";".join(f"{p.speed_rpm:g}/{p.fuel_mm3:g}" for p in points))
+    row.update(cycle_row(cycle.stats if cycle is not None else None))
     return row
 
 
-def mpc_weights(search_values: dict[str, float], x_egr_scale: float):
-    """MPCWeights from the calibration's search parameters: q_p_im [1/bar^2], the EGR-rate
-    priority (q_x_egr relative to q_p_im after scaling: 1 means an x_egr error of 1/x_egr_scale
-    weighs like a p_im error of 1 bar... i.e. q_x_egr = q_p_im * priority * x_egr_scale^2), and
-    the move weights r_egr, r_vgt [1/%^2]. Searching the priority within bounds, rather than
-    q_x_egr freely, keeps both outputs in the cost: left free, the search would switch EGR-rate
-    tracking off in regions where the fuel steps barely move the EGR-rate target."""
+CYCLE_COLUMNS = ("e_p_im", "e_x_egr", "travel_egr", "travel_vgt", "ff_e_p_im", "ff_e_x_egr",
+                 "ff_travel_egr", "ff_travel_vgt", "n_in_region")
+
+
+def cycle_row(stats: dict | None) -> dict:
+    """The cycle windows' statistics as weights-table columns (``cycle_`` prefix; NaN without
+    windows or without a response)."""
+    return {f"cycle_{k}": float(stats[k]) if stats else np.nan for k in CYCLE_COLUMNS}
+
+
+def mpc_weights(search_values: dict[str, float], x_egr_scale: float,
+                p_im_scale_bar: float = 0.1):
+    """MPCWeights from the calibration's search parameters: q_p_im [1/bar^2] (searched, or
+    fixed at 1 / p_im_scale_bar^2 in the normalized search), the EGR-rate priority (q_x_egr =
+    q_p_im * priority * x_egr_scale^2: at priority 1 an x_egr error of 1/x_egr_scale weighs
+    like 1 bar of p_im) and the move weights r_egr, r_vgt [1/%^2]. With q_p_im fixed, r is the
+    move weight relative to a p_im error of p_im_scale_bar: a move of 1 % per sample costs like
+    r times that error. Searching the priority within bounds, rather than q_x_egr freely, keeps
+    both outputs in the cost."""
     from airpath.mpc import MPCWeights
 
-    q = float(search_values["q_p_im"])
+    q = float(search_values.get("q_p_im", 1.0 / float(p_im_scale_bar) ** 2))
     return MPCWeights(q_p_im=q, q_x_egr=q * float(search_values["x_egr_priority"])
                       * float(x_egr_scale) ** 2, r_egr=float(search_values["r_egr"]),
                       r_vgt=float(search_values["r_vgt"]))
@@ -219,9 +323,11 @@ def empty_region_row(model: str, region: int, start: dict[str, float]) -> dict:
         for case in CASES:
             for key in (f"t90_{o}_{case}_s", f"overshoot_{o}_{case}_pct", f"sse_{o}_{case}_pct"):
                 row[key] = np.nan
-    row.update(spec_met=False, objective=np.nan, tracking_error=np.nan, violation=np.nan,
+    row.update(spec_met=False, meets_spec_or_limit=False, objective=np.nan,
+               tracking_error=np.nan, violation=np.nan, cycle_cost=np.nan,
                start_objective=np.nan, start_spec_met=False, n_evaluations=0, method="none",
                points="none")
+    row.update(cycle_row(None))
     return row
 
 
@@ -231,22 +337,35 @@ def desired_responses(desired_cfg: dict, dt_s: float) -> dict[str, DesiredRespon
             for o, v in desired_cfg.items()}
 
 
+def tuning_spec(tuning_cfg: dict, t90_max_by_step=None):
+    """The TuningSpec of the config's tuning.spec (optionally with per-step t90 targets)."""
+    from airpath.tuning import TuningSpec
+
+    return TuningSpec(t90_max_s=dict(tuning_cfg["spec"]["t90_max_s"]),
+                      overshoot_max_pct=dict(tuning_cfg["spec"]["overshoot_max_pct"]),
+                      t90_max_by_step=t90_max_by_step or None)
+
+
 def tune_region(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],
                 make_controller: Callable[[dict[str, float]], Controller], tuning_cfg: dict,
                 start_log10: dict[str, float], bounds_log10: dict[str, tuple[float, float]],
                 dt_s: float, substeps: int, log=None, label: str = "",
-                linearizations=()) -> TuningResult:
+                linearizations=(), limits: pd.DataFrame | None = None, cycle_windows=(),
+                cycle_cfg=None, x_bounds=(None, None)) -> TuningResult:
     """The study's calibration at one region's representative points, automated: fuel steps up
-    and down, metrics against G(z), the specification of ``tuning_cfg['spec']``, and the search
-    of airpath.tuning.tune_weights over the parameters named in ``start_log10``. With plant
-    linearizations (`plant_linearizations`, e.g. at every grid point of the region), weights
-    whose loop around any of them has a spectral radius at or above
-    ``stability_margin(tuning_cfg['certificate']['slowest_mode_s'])`` are rejected."""
-    from airpath.tuning import TuningSpec, tune_weights
+    and down, metrics against G(z), the specification of ``tuning_cfg['spec']`` (its t90
+    relaxed to 1.25 x the plant's response limit where ``limits`` shows 2 s cannot be
+    reached), cycle windows scored against feed-forward only (`prepare_cycle_windows`,
+    airpath.tuning.cycle_score) and the search of airpath.tuning.tune_weights over the
+    parameters named in ``start_log10``. With plant linearizations (`plant_linearizations`,
+    e.g. at every grid point of the region), weights whose loop around any of them has a
+    spectral radius at or above ``stability_margin(tuning_cfg['certificate']['slowest_mode_s'])``
+    are rejected."""
+    from airpath.tuning import tune_weights
 
     desired = desired_responses(tuning_cfg["desired"], dt_s)
-    spec = TuningSpec(t90_max_s=dict(tuning_cfg["spec"]["t90_max_s"]),
-                      overshoot_max_pct=dict(tuning_cfg["spec"]["overshoot_max_pct"]))
+    spec = tuning_spec(tuning_cfg, limit_t90_targets(limits, points,
+                                                     tuning_cfg["spec"]["t90_max_s"]))
     exp = StepExperiment(tuning_cfg["fuel_step_mm3"], tuning_cfg["t_before_s"],
                          tuning_cfg["t_after_s"])
     cases = step_cases(params, maps, points, exp, dt_s)
@@ -255,7 +374,8 @@ def tune_region(params: EngineParams, maps: OperatingMaps, points: list[Operatin
         margin = stability_margin(tuning_cfg["certificate"]["slowest_mode_s"], dt_s)
     evaluate = make_evaluate(params, cases, make_controller, desired, dt_s, substeps,
                              min_step=tuning_cfg.get("min_step"), linearizations=linearizations,
-                             radius_margin=margin)
+                             radius_margin=margin, cycle_windows=cycle_windows,
+                             cycle_cfg=cycle_cfg, x_bounds=x_bounds)
     search = tuning_cfg["search"]
     names = search_order(start_log10)
     return tune_weights(evaluate, spec, start_log10, {k: tuple(v) for k, v in bounds_log10.items()},

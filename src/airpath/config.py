@@ -119,6 +119,10 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
                                  f"({mpc[hi][i]:g})", mpc[lo][i])
     for key in ("search", "pi"):
         search = config["tuning"][key]
+        if set(search["bounds_log10"]) != set(search["start_log10"]):
+            raise InputError(source, f"tuning.{key}.bounds_log10",
+                             f"the names of start_log10 ({sorted(search['start_log10'])})",
+                             sorted(search["bounds_log10"]))
         for name, (lo, hi) in search["bounds_log10"].items():
             if lo >= hi:
                 raise InputError(source, f"tuning.{key}.bounds_log10.{name}",
@@ -140,6 +144,14 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
         raise InputError(source, "closed_loop.tip_in_out.fuel_low_mm3/fuel_high_mm3",
                          f"fuel_low < fuel_high inside the grid's [{f_lo:g}, {f_hi:g}] mm^3",
                          (tip["fuel_low_mm3"], tip["fuel_high_mm3"]))
+    tc = config["tuning"]["cycle"]
+    if tc["cycle"] not in config["cycles"]:
+        raise InputError(source, "tuning.cycle.cycle", f"the name of a configured cycle "
+                         f"({sorted(config['cycles'])})", tc["cycle"])
+    from airpath.tuning.cycle_score import CycleObjectiveConfig
+
+    # Raises if the calibration's segment overlaps the evaluation window.
+    CycleObjectiveConfig.from_config(tc, cl["window_s"], source=f"{source}: tuning.cycle")
     for cyc_name in config["robustness"]["cycles"]:
         if cyc_name not in config["cycles"]:
             raise InputError(source, "robustness.cycles", f"names of configured cycles "

@@ -50,6 +50,19 @@ class LocalModel:
         st = self.structure
         return st is None or (st.na == 1 and st.history == 1)
 
+    def dc_gain(self) -> np.ndarray:
+        """Steady-state gain (2, m) of the outputs to each input: (I - sum A_lags)^-1 times the
+        sum of each input's B columns (every tap of a delayed input)."""
+        lags = self.A[None] if self.A_lags is None else self.A_lags
+        st = self.structure
+        if st is None:
+            B_sum = self.B
+        else:
+            B_sum = np.zeros((self.B.shape[0], st.n_inputs))
+            for col, (q, _) in enumerate(st.input_lags):
+                B_sum[:, q] += self.B[:, col]
+        return np.linalg.solve(np.eye(lags.shape[1]) - lags.sum(axis=0), B_sum)
+
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One step of the first-order deviation model: returns x_{k+1} for x_k, u_k."""
         if not self.is_first_order:

@@ -28,10 +28,13 @@ rule tune_pair:
         steady_state=res("plant/steady_state.parquet"),
         regions=res("tuning/regions.parquet"),
         lpv=res("lpv/model_{model}.parquet"),
+        cycle=res(f"cycles/{config['tuning']['cycle']['cycle']}.parquet"),
+        limits=res("tuning/limits/{region}.parquet"),
     output:
         res("tuning/pairs/{model}_{region}.parquet"),
     params:
         family=lambda wc: f"mpc_{wc.model}",
+        evaluation_window_s=canonical(config["closed_loop"]["window_s"]),
         engine=canonical(config["engine"]),
         numerics=canonical(config["numerics"]),
         mpc=canonical(config["mpc"]),
@@ -67,13 +70,16 @@ rule tune_pi:
         parameters=config["engine"]["parameters_file"],
         steady_state=res("plant/steady_state.parquet"),
         regions=res("tuning/regions.parquet"),
+        cycle=res(f"cycles/{config['tuning']['cycle']['cycle']}.parquet"),
+        limits=res("tuning/limits/{region}.parquet"),
     output:
         res("tuning/pi/{region}.parquet"),
     params:
         family="pi",
+        evaluation_window_s=canonical(config["closed_loop"]["window_s"]),
         engine=canonical(config["engine"]),
         numerics=canonical(config["numerics"]),
-        mpc=canonical({"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]}),
+        mpc=canonical({k: config["mpc"][k] for k in ("u_min", "u_max", "x_min", "x_max")}),
         tuning=tuning_params("pi"),
     resources:
         mem_mb=1000,

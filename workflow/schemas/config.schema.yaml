@@ -34,10 +34,10 @@ definitions:
     items: {type: number}
     minItems: 2
     maxItems: 2
-  weights_log10:
+  weights_log10:                # q_p_im optional: without it, fixed at 1 / p_im_scale_bar^2
     type: object
     additionalProperties: false
-    required: [q_p_im, x_egr_priority, r_egr, r_vgt]
+    required: [x_egr_priority, r_egr, r_vgt]
     properties:
       q_p_im: {type: number}
       x_egr_priority: {type: number}
@@ -236,9 +236,25 @@ properties:
   tuning:
     type: object
     additionalProperties: false
-    required: [desired, spec, regions, points_per_region, x_egr_scale, fuel_step_mm3, min_step,
-               t_before_s, t_after_s, search, pi, example_point, certificate]
+    required: [desired, spec, regions, points_per_region, x_egr_scale, p_im_scale_bar,
+               fuel_step_mm3, min_step, t_before_s, t_after_s, cycle, search, pi, example_point,
+               certificate]
     properties:
+      p_im_scale_bar: {$ref: "#/definitions/positive"}
+      cycle:
+        type: object
+        additionalProperties: false
+        required: [cycle, segment_s, window_s, warm_up_s, n_windows]
+        properties:
+          cycle: {type: string}
+          segment_s: {type: array, items: {type: number, minimum: 0}, minItems: 2, maxItems: 2}
+          window_s: {$ref: "#/definitions/positive"}
+          warm_up_s: {type: number, minimum: 0}
+          n_windows: {type: integer, minimum: 0, maximum: 20}
+          weight: {type: number, minimum: 0}
+          travel_weight: {type: number, minimum: 0}
+          travel_max_ratio: {$ref: "#/definitions/positive"}
+          violation_weight: {type: number, minimum: 0}
       desired:
         type: object
         additionalProperties: false
@@ -297,7 +313,7 @@ properties:
           bounds_log10:
             type: object
             additionalProperties: false
-            required: [q_p_im, x_egr_priority, r_egr, r_vgt]
+            required: [x_egr_priority, r_egr, r_vgt]
             properties:
               q_p_im: {$ref: "#/definitions/bounds"}
               x_egr_priority: {$ref: "#/definitions/bounds"}

@@ -8,10 +8,11 @@ from airpath.logs import run_logged
 
 
 def main(log, smk):
-    table = pd.concat([read_parquet(p, ["region", *GAIN_NAMES, "spec_met"]) for p in smk.input],
-                      ignore_index=True).sort_values("region")
+    table = pd.concat([read_parquet(p, ["region", *GAIN_NAMES, "spec_met", "meets_spec_or_limit"])
+                       for p in smk.input], ignore_index=True).sort_values("region")
     table["model"] = "pi"
-    log.info("PI: spec met in %d of %d regions", int(table.spec_met.sum()), len(table))
+    log.info("PI: spec met in %d of %d regions, spec or limit in %d",
+             int(table.spec_met.sum()), len(table), int(table.meets_spec_or_limit.sum()))
     write_parquet(table, smk.output.table)
     write_csv(table, smk.output.csv)
 

@@ -32,6 +32,7 @@ from airpath.tuning.response import (
 from airpath.tuning.search import (
     OUTPUTS,
     PARAMETER_NAMES,
+    Evaluation,
     ObjectiveBreakdown,
     TuningResult,
     TuningSpec,
@@ -48,6 +49,7 @@ __all__ = [
     "REGION_LABELS",
     "REGION_NAMES",
     "DesiredResponse",
+    "Evaluation",
     "ObjectiveBreakdown",
     "OperatingPoint",
     "RegionTable",

@@ -57,7 +57,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import optimize
@@ -93,6 +93,9 @@ class TuningSpec:
     big_m: float = 100.0
     overshoot_scale_min_pct: float = 1.0
     steady_state_error_max_pct: float | None = None
+    # t90 targets of single steps {(output, case, point index): t90_max [s]} that replace
+    # t90_max_s[output] (e.g. where the plant's response limit shows 2 s cannot be reached).
+    t90_max_by_step: Mapping[tuple[str, str, int], float] | None = None
 
     def __post_init__(self):
         if set(self.t90_max_s) != set(self.overshoot_max_pct):
@@ -111,6 +114,12 @@ class TuningSpec:
     @property
     def outputs(self) -> tuple[str, ...]:
         return tuple(self.t90_max_s)
+
+    def t90_max(self, output: str, case: str, point: int) -> float:
+        """The t90 target of one step [s]: its override, else the output's."""
+        if self.t90_max_by_step and (output, case, point) in self.t90_max_by_step:
+            return float(self.t90_max_by_step[(output, case, point)])
+        return float(self.t90_max_s[output])
 
     def weight(self, output: str) -> float:
         return 1.0 if self.tracking_weight is None else float(self.tracking_weight.get(output, 1.0))
@@ -142,6 +151,8 @@ class ObjectiveBreakdown:
     n_terms: int
     n_skipped: int
     terms: tuple = field(repr=False)
+    extra_margins: tuple = ()   # signed margins of the cycle's constraints (CycleScore)
+    cycle_cost: float = 0.0     # the cycle's part of tracking_error
 
     @property
     def worst_term(self) -> dict | None:
@@ -175,13 +186,43 @@ def flatten_metrics(metrics) -> list[tuple[str, str, int, StepMetrics]]:
     return out
 
 
+@dataclass(frozen=True)
+class Evaluation:
+    """An evaluate() result with cycle data: the step metrics (any layout of flatten_metrics)
+    and an airpath.tuning.cycle_score.CycleScore, whose cost adds to E and whose margins are
+    constraints (hinged into V, but not into spec_met, which stays the steps' verdict)."""
+
+    steps: object
+    cycle: object = None
+
+
+def effective_t90_s(m: StepMetrics) -> float:
+    """t90_s, or for a response that never settles beyond 90 % the record length stretched by
+    how far it fell short: window_s * (1 + (0.9 - clip(max_progress, 0, 0.9)) / 0.9)."""
+    if math.isfinite(m.t90_s):
+        return float(m.t90_s)
+    short = RESPONSE_FRACTION - min(max(m.max_progress, 0.0), RESPONSE_FRACTION)
+    return float(m.window_s * (1.0 + short / RESPONSE_FRACTION))
+
+
 def objective(metrics, spec: TuningSpec) -> ObjectiveBreakdown:
-    """J = E + big_m * V of an evaluate() result (see the module docstring).
+    """J = E + big_m * V of an evaluate() result (see the module docstring); for an
+    :class:`Evaluation`, E also has the cycle's cost and V its constraint violations.
 
     Each entry of ``terms`` also carries the signed margins g_t90, g_overshoot,
     g_steady_state (v = min(max(g, 0), CAP); g < 0 means met with room to spare), which the
     constrained method uses; zero-size steps are kept as terms with status "zero_step".
     """
+    if isinstance(metrics, Evaluation):
+        bd = objective(metrics.steps, spec)
+        if metrics.cycle is None:
+            return bd
+        extra = tuple(min(float(g), CAP) for g in metrics.cycle.margins)
+        v_extra = float(sum(max(g, 0.0) for g in extra))
+        E = bd.tracking_error + float(metrics.cycle.cost)
+        V = bd.violation + v_extra
+        return replace(bd, objective=E + spec.big_m * V, tracking_error=E, violation=V,
+                       extra_margins=extra, cycle_cost=float(metrics.cycle.cost))
     flat = flatten_metrics(metrics)
     outputs = {o for o, _, _, _ in flat}
     if outputs != set(spec.outputs):
@@ -191,7 +232,7 @@ def objective(metrics, spec: TuningSpec) -> ObjectiveBreakdown:
     n_skipped = 0
     s_max = spec.steady_state_error_max_pct
     for o, c, p, m in flat:
-        t_max, os_max = float(spec.t90_max_s[o]), float(spec.overshoot_max_pct[o])
+        t_max, os_max = spec.t90_max(o, c, p), float(spec.overshoot_max_pct[o])
         row = {"output": o, "case": c, "point": p, "status": m.status, "t90_s": m.t90_s,
                "overshoot_pct": m.overshoot_pct}
         if m.status == STATUS_ZERO_STEP:
@@ -203,11 +244,7 @@ def objective(metrics, spec: TuningSpec) -> ObjectiveBreakdown:
             g_t = g_os = e = CAP
             g_sse = CAP if s_max is not None else -1.0
         elif m.status == STATUS_OK:
-            if math.isfinite(m.t90_s):
-                t_eff = m.t90_s
-            else:
-                short = RESPONSE_FRACTION - min(max(m.max_progress, 0.0), RESPONSE_FRACTION)
-                t_eff = m.window_s * (1.0 + short / RESPONSE_FRACTION)
+            t_eff = effective_t90_s(m)
             g_t = min((t_eff - t_max) / t_max, CAP)
             g_os = min((m.overshoot_pct - os_max) / max(os_max, spec.overshoot_scale_min_pct),
                        CAP)
@@ -232,15 +269,18 @@ def objective(metrics, spec: TuningSpec) -> ObjectiveBreakdown:
     w_sum = sum(w.values())
     E = sum(w[o] * float(np.mean(track[o])) for o in w) / w_sum if w_sum > 0 else 0.0
     V = float(sum(t["violation"] for t in terms))
+    # spec_met: every scored step meets its target (the cycle's constraints do not count).
     return ObjectiveBreakdown(objective=E + spec.big_m * V, tracking_error=E, violation=V,
                               spec_met=V <= 0.0, n_terms=len(terms) - n_skipped,
                               n_skipped=n_skipped, terms=tuple(terms))
 
 
 def constraint_margins(breakdown: ObjectiveBreakdown) -> np.ndarray:
-    """Signed margins (g_t90, g_overshoot, g_steady_state) of every term, flat (3 n_terms,)."""
-    return np.array([[t["g_t90"], t["g_overshoot"], t["g_steady_state"]]
-                     for t in breakdown.terms], dtype=float).ravel()
+    """Signed margins (g_t90, g_overshoot, g_steady_state) of every term, flat (3 n_terms,),
+    then the cycle's (extra_margins)."""
+    steps = np.array([[t["g_t90"], t["g_overshoot"], t["g_steady_state"]]
+                      for t in breakdown.terms], dtype=float).ravel()
+    return np.concatenate([steps, np.asarray(breakdown.extra_margins, dtype=float)])
 
 
 @dataclass
@@ -388,7 +428,7 @@ def tune_weights(
             bd = ObjectiveBreakdown(CAP + spec.big_m * v, CAP, v, False, 0, 0, ())
         n_worst_terms[0] = max(n_worst_terms[0], bd.n_terms)
         if n_margins[0] == 0 and bd.terms:  # the constraint size, from the first success
-            n_margins[0] = 3 * len(bd.terms)
+            n_margins[0] = 3 * len(bd.terms) + len(bd.extra_margins)
         cache[key] = (bd, metrics)
         history.append((w, bd.objective))
         # Lexicographic: spec met, then a response at all (not a failed evaluate), then J.
@@ -411,8 +451,8 @@ def tune_weights(
             return np.full(n_margins[0], CAP)
         g = constraint_margins(bd)
         if g.size != n_margins[0]:
-            raise InputError("evaluate()", "result", f"the same {n_margins[0] // 3} steps on "
-                             "every call", f"{g.size // 3} steps")
+            raise InputError("evaluate()", "result", f"the same {n_margins[0]} constraint "
+                             "margins on every call", f"{g.size}")
         return g
 
     say(f"{tag}start, method {method}, budget {budget} evaluations, seed {seed}")
