@@ -45,6 +45,8 @@ rule all:
         res("tuning/weights.parquet"),
         res("figures/tuning_regions.png"),
         res("figures/tuning_example.png"),
+        res("tables/response_limits.csv"),
+        res("figures/response_limits.png"),
         expand(res("tables/closed_loop_{cycle}.csv"), cycle=CYCLES),
         expand(res("figures/closed_loop_{cycle}.png"), cycle=CYCLES),
         res("tables/tip_in_out.csv"),

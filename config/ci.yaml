@@ -79,6 +79,8 @@ tuning:
       ki_egr: [1.0, 5.0]         # % EGR per unit EGR rate and s
   example_point: {speed_rpm: 1000, fuel_mm3: 40, model: A}
   certificate: {slowest_mode_s: 100.0}
+  limits: {solver: least_squares, block_s: 0.1, fine_s: 2.0, growth: 1.5, max_block_s: 2.0,
+           move_weight_s: 0.01, fd_step_pct: 0.1, max_iterations: 20}
 
 closed_loop:
   window_s: [0, 60]

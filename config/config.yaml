@@ -172,6 +172,16 @@ tuning:                        # the study's Section IV, automated
                                # >= exp(-dt/100 s) = 0.9998, or unstable) are rejected; the
                                # plant's own slowest mode (exhaust wall) is 24-39 s
                                # (docs/mpc-stability-certificate.md)
+  limits:                      # the plant's response limit (docs/response-limits.md): inputs
+    solver: least_squares      # optimised open loop on the Case II plant with perfect knowledge;
+    block_s: 0.1               # least_squares (Gauss-Newton) | l-bfgs-b; piecewise constant over
+    fine_s: 2.0                # block_s for fine_s after the step, then each block growth times
+    growth: 1.5                # the last, at most max_block_s
+    max_block_s: 2.0
+    move_weight_s: 0.01        # [s] per (100 % move)^2; tracking: integral of squared errors in
+                               # units of each output's step (floor: min_step) [s]
+    fd_step_pct: 0.1           # finite-difference step [% of travel]
+    max_iterations: 20
 
 closed_loop:                   # the study's Section V
   window_s: [0, 600]           # the first 600 s of each cycle

@@ -11,7 +11,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RULES = ROOT / "workflow" / "rules"
 # helpers of common.smk whose return value is canonical()
-CANONICAL_HELPERS = ("canonical(", "controller_params", "tuning_params(")
+CANONICAL_HELPERS = ("canonical(", "controller_params", "tuning_params(", "limits_params(")
 CONFIG_NAMES = re.compile(r"\b(config|ROBUST|CONTROLLERS|CYCLES|MODELS)\b")
 
 

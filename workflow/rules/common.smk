@@ -134,11 +134,22 @@ def controller_params(wc):
 
 def tuning_params(family):
     """The tuning config one controller family uses: the MPC weights' start and bounds or the
-    PI gains', not both (the search method, budget and seed serve both)."""
-    tun = {k: v for k, v in config["tuning"].items() if k not in ("pi", "example_point")}
+    PI gains', not both (the search method, budget and seed serve both); never the response
+    limits' settings (tuning.limits: no controller depends on them)."""
+    tun = {k: v for k, v in config["tuning"].items()
+           if k not in ("pi", "example_point", "limits")}
     if family == "pi":
         tun["search"] = {k: v for k, v in tun["search"].items()
                          if k not in ("start_log10", "bounds_log10")}
         tun["pi"] = config["tuning"]["pi"]
         tun.pop("certificate", None)
     return canonical(tun)
+
+
+def limits_params():
+    """The tuning config the response limits use: the step experiment, the metrics' G(z) and
+    min_step, and tuning.limits (nothing of the weight search, so a search change does not rerun
+    them)."""
+    keys = ("desired", "min_step", "points_per_region", "fuel_step_mm3", "t_before_s",
+            "t_after_s", "limits")
+    return canonical({k: config["tuning"][k] for k in keys})

@@ -138,3 +138,85 @@ rule figure_tuning_example:
         "../envs/airpath.yaml"
     script:
         "../scripts/figure_tuning_example.py"
+
+
+# The plant's response limit (docs/response-limits.md): the best response any controller could
+# give on the Case II plant within the input bounds, per region's step cases (in parallel with
+# the tuning) and for the tip-in/out; not an input of any controller.
+rule response_limits:
+    input:
+        parameters=config["engine"]["parameters_file"],
+        steady_state=res("plant/steady_state.parquet"),
+        regions=res("tuning/regions.parquet"),
+    output:
+        table=res("tuning/limits/{region}.parquet"),
+        series=res("tuning/limits/{region}_series.parquet"),
+    params:
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical({"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]}),
+        tuning=limits_params(),
+    resources:
+        mem_mb=1000,
+        runtime=20,
+    log:
+        res("logs/tuning/limits_{region}.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/response_limits.py"
+
+
+rule response_limits_tip:
+    input:
+        parameters=config["engine"]["parameters_file"],
+        steady_state=res("plant/steady_state.parquet"),
+    output:
+        table=res("tuning/limits/tip.parquet"),
+        series=res("tuning/limits/tip_series.parquet"),
+    params:
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical({"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]}),
+        tuning=limits_params(),
+        tip=canonical(config["closed_loop"]["tip_in_out"]),
+    resources:
+        mem_mb=1000,
+        runtime=20,
+    log:
+        res("logs/tuning/limits_tip.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/response_limits.py"
+
+
+rule response_limits_table:
+    input:
+        expand(res("tuning/limits/{region}.parquet"), region=REGION_IDS + ["tip"]),
+    output:
+        table=res("tuning/response_limits.parquet"),
+        csv=report(res("tables/response_limits.csv"), caption="../report/response_limits.rst",
+                   category="Calibration"),
+    log:
+        res("logs/tuning/response_limits.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/response_limits_table.py"
+
+
+rule figure_response_limits:
+    input:
+        table=res("tuning/response_limits.parquet"),
+        series=expand(res("tuning/limits/{region}_series.parquet"), region=REGION_IDS + ["tip"]),
+    output:
+        png=report(res("figures/response_limits.png"), caption="../report/response_limits.rst",
+                   category="Calibration"),
+        pdf=res("figures/response_limits.pdf"),
+    log:
+        res("logs/figures/response_limits.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/figure_response_limits.py"

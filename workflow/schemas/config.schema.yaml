@@ -237,7 +237,7 @@ properties:
     type: object
     additionalProperties: false
     required: [desired, spec, regions, points_per_region, x_egr_scale, fuel_step_mm3, min_step,
-               t_before_s, t_after_s, search, pi, example_point, certificate]
+               t_before_s, t_after_s, search, pi, example_point, certificate, limits]
     properties:
       desired:
         type: object
@@ -340,6 +340,20 @@ properties:
         required: [slowest_mode_s]
         properties:
           slowest_mode_s: {$ref: "#/definitions/positive"}
+      limits:
+        type: object
+        additionalProperties: false
+        required: [solver, block_s, fine_s, growth, max_block_s, move_weight_s, fd_step_pct,
+                   max_iterations]
+        properties:
+          solver: {enum: [least_squares, l-bfgs-b]}
+          block_s: {type: number, exclusiveMinimum: 0, maximum: 10}
+          fine_s: {type: number, minimum: 0, maximum: 60}
+          growth: {type: number, minimum: 1, maximum: 10}
+          max_block_s: {type: number, exclusiveMinimum: 0, maximum: 60}
+          move_weight_s: {$ref: "#/definitions/nonnegative"}
+          fd_step_pct: {type: number, exclusiveMinimum: 0, maximum: 10}
+          max_iterations: {type: integer, minimum: 1, maximum: 1000}
   closed_loop:
     type: object
     additionalProperties: false

@@ -1,0 +1,54 @@
+"""Rules response_limits / response_limits_tip: the plant's response limit (the best response
+any controller could give, docs/response-limits.md) for one region's calibration steps or for
+the tip-in/out."""
+
+import time
+
+import numba
+
+from airpath.calibration import StepExperiment, desired_responses
+from airpath.control.factory import region_table
+from airpath.engine.params import params_from_config
+from airpath.engine.torque import OperatingMaps
+from airpath.io import read_parquet, write_parquet
+from airpath.logs import run_logged
+from airpath.tuning import representative_points
+from airpath.tuning.limits import (
+    LimitSettings,
+    calibration_limit_cases,
+    response_limits,
+    tip_limit_cases,
+)
+
+
+def main(log, smk):
+    numba.set_num_threads(1)
+    tun, num, mpc = smk.params.tuning, smk.params.numerics, smk.params.mpc
+    dt = num["dt_control_s"]
+    params = params_from_config(smk.params.engine)
+    maps = OperatingMaps(read_parquet(smk.input.steady_state), source=smk.input.steady_state)
+    settings = LimitSettings.from_dict(tun["limits"])
+    if smk.rule == "response_limits_tip":
+        tip = smk.params.tip
+        cases = tip_limit_cases(params, maps, tip["speed_rpm"], tip["fuel_low_mm3"],
+                                tip["fuel_high_mm3"], tip["t_before_s"], tip["t_after_s"], dt)
+        label = f"tip-in/out at {tip['speed_rpm']:g} rpm"
+    else:
+        region = int(smk.wildcards.region)
+        table = region_table(read_parquet(smk.input.regions))
+        points = representative_points(table, region, tun["points_per_region"])
+        exp = StepExperiment(tun["fuel_step_mm3"], tun["t_before_s"], tun["t_after_s"])
+        cases = calibration_limit_cases(params, maps, points, exp, dt)
+        label = f"region {region}, points {[(p.speed_rpm, p.fuel_mm3) for p in points]}"
+    log.info("response limits, %s: %d cases, %s", label, len(cases), settings)
+    t0 = time.process_time()
+    table, series = response_limits(params, cases, dt, num["substeps"], mpc["u_min"],
+                                    mpc["u_max"], desired_responses(tun["desired"], dt),
+                                    tun["min_step"], settings, log=log)
+    log.info("%d cases in %.1f s CPU\n%s", len(cases), time.process_time() - t0,
+             table.to_string())
+    write_parquet(table, smk.output.table)
+    write_parquet(series, smk.output.series)
+
+
+run_logged("response_limits", snakemake.log[0], main, snakemake)
