@@ -62,9 +62,13 @@ groups:
   figure_regions: upstream
   tune_pair: tune
   tune_pi: tune
+  response_limits: tune
+  response_limits_tip: tune
   tuning_weights: downstream
   pi_gains: downstream
   figure_tuning_example: downstream
+  response_limits_table: downstream
+  figure_response_limits: downstream
   closed_loop: downstream
   closed_loop_table: downstream
   figure_closed_loop: downstream
@@ -76,7 +80,7 @@ groups:
   figure_robustness: downstream
   report: downstream
 group-components:
-  tune: 6                # 24 tunings -> 4 SLURM jobs
+  tune: 6                # 24 tunings + 7 response limits -> 6 SLURM jobs
 
 # The per-point, per-region and per-controller jobs, sized for the full study (99 points,
 # 600 s windows); the rules' own resources: are the minimum (see workflow/rules/*.smk).
