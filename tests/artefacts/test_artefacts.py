@@ -48,6 +48,11 @@ NOT_COMPUTED = re.compile(r"^freerun_score_refined$")
 # within t_after_s (never NaN).
 TIP_TABLE = "tables/tip_in_out.csv"
 NOT_REACHED = re.compile(r"^response_time_")
+# Response limits (docs/response-limits.md): metrics NaN for a zero-size target step (status
+# zero_step), t90 inf where 90 % is not held by the end of the window.
+LIMITS_TABLE = re.compile(r"^tuning/(limits/|response_limits\.parquet)|^tables/response_limits")
+LIMITS_METRIC = re.compile(r"^(t90_s|t90_first_s|overshoot_pct|steady_state_error_pct|"
+                           r"max_progress)$")
 
 TOL = 1e-6
 
@@ -159,6 +164,8 @@ CHECKED = [
     r"tuning/regions\.parquet", r"tuning/pairs/[ABC]_[1-6]\.parquet", r"tuning/weights\.parquet",
     r"tuning/pi/[1-6]\.parquet", r"tuning/pi_gains\.parquet", r"tables/tuning_weights\.csv",
     r"tables/tuning_pi_gains\.csv",
+    r"tuning/limits/([1-6]|tip)(_series)?\.parquet", r"tuning/response_limits\.parquet",
+    r"tables/response_limits\.csv",
     r"closed_loop/[a-z][a-z0-9_]*/\w+\.parquet", r"tables/closed_loop_[a-z][a-z0-9_]*\.csv",
     r"closed_loop/tip_in_out\.parquet", r"tables/tip_in_out\.csv",
     r"robustness/[a-z][a-z0-9_]*/sample_\d+\.parquet",
@@ -206,7 +213,8 @@ def test_no_nan_in_any_table(study, dag):
     bad = {}
     for rel in dag_tables(study, dag):
         allow = TUNING_METRIC if TUNING_TABLE.match(rel) else (
-            NOT_COMPUTED if IDENT_TABLE.match(rel) else None)
+            NOT_COMPUTED if IDENT_TABLE.match(rel) else (
+                LIMITS_METRIC if LIMITS_TABLE.match(rel) else None))
         allow_inf = NOT_REACHED if rel == TIP_TABLE else None
         cols = bad_values(read_any(study.require(rel)), allow, allow_inf)
         if cols:
@@ -1073,3 +1081,17 @@ def test_report(study, dag):
         assert len(named) == len(figures) or images >= len(figures), (
             f"{rel}: shows {images} images and names {len(named)} of {len(figures)} figures")
         assert not re.search(r">\s*nan\s*<", html, re.IGNORECASE), f"{rel}: a NaN in a table"
+
+
+def test_response_limits_table(study):
+    """tables/response_limits.csv: two outputs per case, every region's and the tip cases, the
+    optimum never worse than the feed-forward, zero-size steps NaN and nothing else."""
+    from airpath.tuning.limits import TABLE_COLUMNS
+
+    t = read_any(study.require("tables/response_limits.csv"))
+    check_columns(t, list(TABLE_COLUMNS), "tables/response_limits.csv")
+    assert set(t.output) == {"p_im", "x_egr"}
+    assert {"tip_in", "tip_out"} <= set(t.case) and set(t.case) <= {"rise", "fall", "tip_in",
+                                                                    "tip_out"}
+    assert (t.objective_s <= t.objective_ff_s + 1e-12).all()
+    assert (t.status == "zero_step").eq(t.t90_s.isna()).all()
