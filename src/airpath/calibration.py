@@ -288,6 +288,23 @@ def result_row(model: str, region: int, result: TuningResult,
     return row
 
 
+def limit_columns(limits: pd.DataFrame | None, points: list[OperatingPoint]) -> dict:
+    """The response limit beside the controller's worst case: ``t90_limit_{o}_{case}_s``, the
+    largest limit t90 over the representative points (NaN without a step there)."""
+    row = {}
+    for o in OUTPUT_NAMES:
+        for case in CASES:
+            vals = []
+            if limits is not None and not limits.empty:
+                for pt in points:
+                    sel = limits[np.isclose(limits["speed_rpm"], pt.speed_rpm)
+                                 & np.isclose(limits["fuel_mm3"], pt.fuel_mm3)
+                                 & (limits["output"] == o) & (limits["case"] == case)]
+                    vals += [float(v) for v in sel["t90_s"] if not np.isnan(v)]
+            row[f"t90_limit_{o}_{case}_s"] = max(vals) if vals else np.nan
+    return row
+
+
 CYCLE_COLUMNS = ("e_p_im", "e_x_egr", "travel_egr", "travel_vgt", "ff_e_p_im", "ff_e_x_egr",
                  "ff_travel_egr", "ff_travel_vgt", "n_in_region")
 

@@ -52,6 +52,7 @@ rule tip_in_out:
         weights=res("tuning/weights.parquet"),
         regions=res("tuning/regions.parquet"),
         lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
+        limits=res("tuning/limits/tip.parquet"),
     output:
         series=res("closed_loop/tip_in_out.parquet"),
         table=report(res("tables/tip_in_out.csv"), caption="../report/tip_in_out.rst",
@@ -62,6 +63,7 @@ rule tip_in_out:
         mpc=canonical(config["mpc"]),
         tip=canonical(config["closed_loop"]["tip_in_out"]),
         desired=canonical(config["tuning"]["desired"]),
+        spec=canonical(config["tuning"]["spec"]),
     log:
         res("logs/closed_loop/tip_in_out.log"),
     conda:

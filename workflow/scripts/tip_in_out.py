@@ -12,7 +12,7 @@ from airpath.io import read_parquet, write_csv, write_parquet
 from airpath.logs import run_logged
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
-from airpath.report.tables import tip_in_out_table
+from airpath.report.tables import tip_in_out_table, tip_in_out_with_limits
 
 
 def main(log, smk):
@@ -42,7 +42,10 @@ def main(log, smk):
             df.insert(0, "direction", direction)
             df.insert(0, "controller", f"mpc_{model}")
             runs.append(df)
-    table = tip_in_out_table(metrics)
+    spec = smk.params.spec
+    table = tip_in_out_with_limits(tip_in_out_table(metrics), read_parquet(smk.input.limits),
+                                   t90_max_s=max(spec["t90_max_s"].values()),
+                                   overshoot_max_pct=max(spec["overshoot_max_pct"].values()))
     log.info("\n%s", table.to_string())
     write_parquet(pd.concat(runs, ignore_index=True), smk.output.series)
     write_csv(table, smk.output.table)

@@ -8,6 +8,7 @@ from airpath.calibration import (
     closed_loop_radius,
     empty_region_row,
     integral_controllable,
+    limit_columns,
     mpc_weights,
     plant_linearizations,
     prepare_cycle_windows,
@@ -73,6 +74,7 @@ def main(log, smk):
     if not points:
         log.info("region %d has no grid point: nothing to tune, start values kept", region)
         row = empty_region_row(model, region, {k: 10.0 ** start[k] for k in search_order(start)})
+        row.update(limit_columns(None, []))
         if family != "pi":
             mpc_columns(row, row, (), ())
         write_parquet(pd.DataFrame([row]), smk.output[0])
@@ -112,6 +114,7 @@ def main(log, smk):
                          linearizations=lins, limits=limits, cycle_windows=windows,
                          cycle_cfg=cycle_cfg, x_bounds=(mpc["x_min"], mpc["x_max"]))
     row = result_row(model, region, result, points, spec=tuning_spec(tun))
+    row.update(limit_columns(limits, points))
     if family != "pi":
         mpc_columns(row, result.weights, lins, excluded)
     log.info("result: %s", row)

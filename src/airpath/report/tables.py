@@ -73,6 +73,33 @@ def tip_in_out_table(metrics: dict[tuple[str, str], dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def tip_in_out_with_limits(table: pd.DataFrame, limits: pd.DataFrame, t90_max_s: float = 2.0,
+                           overshoot_max_pct: float = 5.0, sse_max_pct: float = 2.0,
+                           factor: float = 1.25, sse_margin_pct: float = 1.0) -> pd.DataFrame:
+    """The tip-in/out table with the plant's response limit beside each controller
+    (``response_time_{o}_limit_s``, ``steady_state_error_{o}_limit_pct``; limits: the tip rows
+    of the response-limits table, case = direction) and two verdicts per output:
+    ``meets_spec_or_limit_{o}``: t90 <= t90_max_s with overshoot <= overshoot_max_pct, or the
+    effective t90 within ``factor`` x the limit's; ``sse_ok_{o}``: |steady-state error| <=
+    sse_max_pct, or at most sse_margin_pct points above the limit's own."""
+    out = table.copy()
+    lim = limits.set_index(["case", "output"])
+    for o in ("p_im", "x_egr"):
+        t_lim = [float(lim.loc[(d, o), "t90_s"]) for d in out["direction"]]
+        t_eff_lim = [float(lim.loc[(d, o), "t90_eff_s"]) for d in out["direction"]]
+        sse_lim = [float(lim.loc[(d, o), "steady_state_error_pct"]) for d in out["direction"]]
+        out[f"response_time_{o}_limit_s"] = t_lim
+        out[f"steady_state_error_{o}_limit_pct"] = sse_lim
+        t = out[f"response_time_{o}_s"].to_numpy(float)
+        t_eff = np.where(np.isfinite(t), t, np.inf)
+        spec = (t <= t90_max_s) & (out[f"overshoot_{o}_pct"].to_numpy(float) <= overshoot_max_pct)
+        near = t_eff <= factor * np.asarray(t_eff_lim)
+        out[f"meets_spec_or_limit_{o}"] = spec | near
+        sse = np.abs(out[f"steady_state_error_{o}_pct"].to_numpy(float))
+        out[f"sse_ok_{o}"] = (sse <= sse_max_pct) | (sse <= np.abs(sse_lim) + sse_margin_pct)
+    return out
+
+
 def robustness_table(cycle: str, samples: pd.DataFrame) -> pd.DataFrame:
     """Per controller over the Monte Carlo samples: mean and worst (max) of each tracking-error
     statistic, the worst constraint violations and the total QP failures."""
