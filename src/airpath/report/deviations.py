@@ -11,6 +11,17 @@ import pandas as pd
 COLUMNS = ("topic", "study", "this run", "why")
 
 
+def _calibration_objective(tuning: dict) -> str:
+    cyc = tuning.get("cycle")
+    if not cyc or not cyc.get("n_windows"):
+        return "as the study (fuel steps only)"
+    a, b = cyc["segment_s"]
+    return (f"fuel steps plus {cyc['n_windows']} windows of {cyc['window_s']:g} s per region "
+            f"from the {cyc['cycle'].upper()} {a:g}-{b:g} s (never the evaluation window), "
+            "scored against feed-forward only, with actuator travel at most "
+            f"{cyc.get('travel_max_ratio', 2.0):g} x feed-forward's")
+
+
 def deviations(config: Mapping) -> pd.DataFrame:
     """The deviations and limitations of a run with ``config`` (the workflow's config)."""
     mpc = config.get("mpc", {})
@@ -45,6 +56,12 @@ def deviations(config: Mapping) -> pd.DataFrame:
         ("calibration", "by hand, per region", "automatic search per region and model on "
          "fuel steps, with a stability certificate", "reproducible; "
          "docs/mpc-stability-certificate.md"),
+        ("calibration objective", "response time and overshoot on fuel steps",
+         _calibration_objective(config.get("tuning", {})),
+         "the fuel steps did not see what the cycle asks (docs/calibration-objective.md)"),
+        ("response-time target", "2 s everywhere", "2 s, or 1.25 x the plant's response "
+         "limit where the limit cannot reach 2 s (meets_spec_or_limit; spec_met kept)",
+         "whether 2 s is reachable is measured (docs/response-limits.md)"),
         ("feed-forward (limitation)", "production maps",
          "the exact steady-state inverse of the set-point maps on the nominal engine",
          "flatters feed-forward only on the nominal engine"),

@@ -39,7 +39,14 @@ TABLE_CAPTIONS = (
                                 "MPC depends on and the range of each free run"),
     (r"closed_loop_(\w+)", "Closed-loop tracking, solve times and constraint violations over "
                            "the {0} (the study's Tables II/III)"),
-    (r"tip_in_out", "Fuel tip-in / tip-out at constant speed (the study's Fig. 9)"),
+    (r"tip_in_out", "Fuel tip-in / tip-out at constant speed (the study's Fig. 9), with the "
+                    "plant's response limit beside each controller"),
+    (r"response_limits", "The plant's response limit: the best response any controller could "
+                         "give with perfect knowledge, per calibration step and tip-in/out "
+                         "(beyond the study)"),
+    (r"tuning_weights", "Tuned MPC weights per (model, region): spec_met, meets_spec_or_limit, "
+                        "each t90 beside the limit's, cycle-window statistics"),
+    (r"tuning_pi_gains", "Tuned PI gains per region, same procedure and objective"),
     (r"robustness_(\w+)", "Robustness to plant and sensor error over the {0} (beyond the "
                           "study)"),
 )
@@ -59,6 +66,8 @@ FIGURE_CAPTIONS = (
     (r"tuning_regions", "Calibration regions (the study's Fig. 7)"),
     (r"tuning_example", "Automatic tuning example (the study's Fig. 8)"),
     (r"tip_in_out", "Fuel tip-in / tip-out (the study's Fig. 9)"),
+    (r"response_limits", "The plant's response limit: optimal open-loop responses with perfect "
+                         "knowledge against the target"),
     (r"closed_loop_(\w+)", "Closed-loop tracking over the {0} (the study's Figs. 10-11)"),
     (r"solve_times_(\w+)", "Controller step times over the {0} against the control period"),
     (r"robustness_(\w+)", "Robustness to plant and sensor error over the {0}"),
