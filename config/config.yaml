@@ -161,13 +161,17 @@ tuning:                        # the study's Section IV, automated
     travel_weight: 0.5         # per unit of actuator travel ratio above feed-forward's
     travel_max_ratio: 2.0      # constraint: travel <= 2 x feed-forward's, per actuator
     violation_weight: 10.0     # per mean soft-bound violation (0.1 bar, 0.01 x_egr units)
+    norm_p: 4                  # the error ratios' 4-norm over the outputs: leans on the worse
+    step_violation_weight: 0.05   # the fuel steps' spec violations as a soft cost (no weight
+                               # set meets them all, docs/calibration-objective.md); the
+                               # travel and fallback constraints stay hard
   search:
     method: cobyqa
     max_evaluations: 40
     seed: 0
     start_log10: {x_egr_priority: 0.0, r_egr: 1.0, r_vgt: 1.0}
     bounds_log10:
-      x_egr_priority: [-1.5, 1.0]  # q_x_egr = q_p_im * priority * x_egr_scale^2: both stay in
+      x_egr_priority: [-2.5, 1.0]  # q_x_egr = q_p_im * priority * x_egr_scale^2: both stay in
                                    # the cost (free, the search switched x_egr off in places)
       r_egr: [-1.0, 3.0]           # relative to q_p_im = 1 / p_im_scale_bar^2
       r_vgt: [-1.0, 3.0]

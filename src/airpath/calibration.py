@@ -360,7 +360,9 @@ def tuning_spec(tuning_cfg: dict, t90_max_by_step=None):
 
     return TuningSpec(t90_max_s=dict(tuning_cfg["spec"]["t90_max_s"]),
                       overshoot_max_pct=dict(tuning_cfg["spec"]["overshoot_max_pct"]),
-                      t90_max_by_step=t90_max_by_step or None)
+                      t90_max_by_step=t90_max_by_step or None,
+                      step_violation_weight=(tuning_cfg.get("cycle") or {}).get(
+                          "step_violation_weight"))
 
 
 def tune_region(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],

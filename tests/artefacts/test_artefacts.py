@@ -34,8 +34,9 @@ NO_UNIT_NEEDED = re.compile(r"^(q|r)_|^k[pi]_")
 # Tuning tables: a step-response metric is NaN when that step was not scored and inf when the
 # response never reached 90 %; `points` is empty for a region without a grid point (an empty
 # CSV cell reads as NaN); everything else in them must be finite.
-# (a region without grid points has no metric and nothing to certify)
-TUNING_METRIC = re.compile(r"^(t90|overshoot|sse)_|^(objective|tracking_error|violation|"
+# (a region without grid points has no metric and nothing to certify; cycle_* are NaN for a
+# region the calibration segment never visits)
+TUNING_METRIC = re.compile(r"^(t90|overshoot|sse|cycle)_|^(objective|tracking_error|violation|"
                            r"start_objective|start_spec_met|points|"
                            r"closed_loop_spectral_radius_max)$")
 TUNING_TABLE = re.compile(r"^tuning/(pairs/|pi/|weights\.parquet|pi_gains\.parquet)|"
@@ -661,7 +662,7 @@ def test_regions(study):
 
 
 WEIGHTS = ["q_p_im", "q_x_egr", "r_egr", "r_vgt"]
-SEARCHED = ["q_p_im", "x_egr_priority", "r_egr", "r_vgt"]  # q_x_egr is derived from these
+# The searched names are the config's start_log10 keys (q_p_im fixed when absent).
 GAINS = ["kp_vgt", "ki_vgt", "kp_egr", "ki_egr"]
 
 
@@ -695,7 +696,7 @@ def test_tuning_pairs(study, model, region):
     check_rows(df, 1, where)
     assert df.model.iloc[0] == model and int(df.region.iloc[0]) == region, where
     search = study.config["tuning"]["search"]
-    check_tuned(df, SEARCHED, search, where)
+    check_tuned(df, list(search["start_log10"]), search, where)
     scale = study.config["tuning"]["x_egr_scale"]
     assert np.allclose(df.q_x_egr, df.q_p_im * df.x_egr_priority * scale**2), (
         f"{where}: q_x_egr is not q_p_im * x_egr_priority * x_egr_scale^2")
@@ -708,7 +709,10 @@ def test_tuning_weights(study):
     check_rows(df, len(MODELS) * len(REGIONS), where)
     pairs = set(zip(df.model, df.region.astype(int), strict=True))
     assert pairs == {(m, r) for m in MODELS for r in REGIONS}, f"{where}: (model, region) pairs"
-    check_tuned(df, SEARCHED, study.config["tuning"]["search"], where)
+    check_tuned(df, list(study.config["tuning"]["search"]["start_log10"]),
+                study.config["tuning"]["search"], where)
+    # The spec met implies the spec or the limit met (the limit only relaxes t90 targets).
+    assert (df.meets_spec_or_limit.astype(bool) | ~df.spec_met.astype(bool)).all(), where
     for _, row in df.iterrows():
         pair = study.parquet(f"tuning/pairs/{row.model}_{int(row.region)}.parquet").iloc[0]
         assert np.allclose(row[WEIGHTS].to_numpy(float), pair[WEIGHTS].to_numpy(float)), (

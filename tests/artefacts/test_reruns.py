@@ -237,9 +237,9 @@ def test_horizon_change_reruns_tuning_closed_loop_tables_report_only(study, dry_
 
 def test_weight_change_reruns_tuning_closed_loop_tables_report_only(study, dry_run, baseline,
                                                                      everything):
-    key = "tuning.search.start_log10.q_p_im"
+    key = "tuning.search.start_log10.r_egr"
     old = lookup(study.config, key)
-    lo, hi = lookup(study.config, "tuning.search.bounds_log10.q_p_im")
+    lo, hi = lookup(study.config, "tuning.search.bounds_log10.r_egr")
     new = old + 0.5 if old + 0.5 <= hi else old - 0.5
     assert lo <= new <= hi
     plan = dry_run(nested(key, new), NO_CODE_TRIGGER)

@@ -168,6 +168,10 @@ properties:
       arx_backend: {enum: [sysidentpy, lstsq]}
       max_nfev: {type: integer, minimum: 1}
       structure: {enum: [delayed, first_order]}
+      authority_pct:
+        oneOf:
+          - {type: "null"}
+          - {type: array, items: {$ref: "#/definitions/positive"}, minItems: 2, maxItems: 2}
       max_delay_samples: {type: integer, minimum: 0, maximum: 20}
       max_taps: {type: integer, minimum: 1, maximum: 4}
       max_state_lags: {type: integer, minimum: 1, maximum: 3}
@@ -255,6 +259,8 @@ properties:
           travel_weight: {type: number, minimum: 0}
           travel_max_ratio: {$ref: "#/definitions/positive"}
           violation_weight: {type: number, minimum: 0}
+          norm_p: {type: number, minimum: 1}
+          step_violation_weight: {type: number, exclusiveMinimum: 0}
       desired:
         type: object
         additionalProperties: false

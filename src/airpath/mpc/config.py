@@ -139,7 +139,9 @@ class MPCConfig:
     counts as active within this fraction of its range. structure: the LPV structure the
     controllers predict with (airpath.structure; "first_order" is the study's). fuel_disturbance:
     Model C's fuel change enters the prediction as a measured disturbance. estimator: the state
-    estimate (airpath.mpc.estimator.EstimatorConfig or its mapping).
+    estimate (airpath.mpc.estimator.EstimatorConfig or its mapping). authority_pct: (2,) the
+    feedback's authority [%]: every planned input stays within u_ff +- authority_pct (and the
+    hard bounds); None = the hard bounds only (the study).
     """
 
     horizon: int = 50
@@ -159,6 +161,7 @@ class MPCConfig:
     fuel_disturbance: bool = True
     estimator: Any = None
     prestabilise: bool = False
+    authority_pct: tuple[float, float] | None = None
 
     def __post_init__(self):
         try:
@@ -212,6 +215,12 @@ class MPCConfig:
             raise InputError(SOURCE, "structure", f"one of {STRUCTURES}", self.structure)
         if not isinstance(self.prestabilise, bool):
             raise InputError(SOURCE, "prestabilise", "true or false", self.prestabilise)
+        if self.authority_pct is not None:
+            auth = _pair(self.authority_pct, "authority_pct")
+            if min(auth) <= 0:
+                raise InputError(SOURCE, "authority_pct", "two numbers > 0 [%] or null",
+                                 self.authority_pct)
+            object.__setattr__(self, "authority_pct", auth)
         if not isinstance(self.fuel_disturbance, bool):
             raise InputError(SOURCE, "fuel_disturbance", "true or false", self.fuel_disturbance)
         from airpath.mpc.estimator import EstimatorConfig

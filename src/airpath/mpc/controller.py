@@ -149,6 +149,9 @@ class RateBasedMPC:
                                         cfg.u_max, sc, cfg.prestabilise)
         self._u_min = np.asarray(cfg.u_min, float)
         self._u_max = np.asarray(cfg.u_max, float)
+        self._auth = None if cfg.authority_pct is None else np.asarray(cfg.authority_pct, float)
+        self._lo = self._u_min.copy()   # the input box of this step [%]
+        self._hi = self._u_max.copy()
         n = lay.n_xi
         self._phi = np.zeros(q.n_phi)
         self._psi = np.zeros(q.n_psi)
@@ -404,6 +407,8 @@ class RateBasedMPC:
                                   x_k if x_ok else None, u_ff_k if ff_ok else self._uff_prev,
                                   df0)
         self._estimate(x_k)
+        if self._auth is not None:
+            self._authority_box(u_ff_k)
 
         refreshed = False
         if weights is not None and weights != self.weights:
@@ -479,7 +484,7 @@ class RateBasedMPC:
         self._plan, self._plan_new = self._plan_new, self._plan
         self._plan_age = 0
         # The QP enforces the bounds to its tolerance; the clip makes them exact.
-        u_k = np.minimum(np.maximum(u_bar + self._plan[0], self._u_min), self._u_max)
+        u_k = np.minimum(np.maximum(u_bar + self._plan[0], self._lo), self._hi)
         self._z_prev = z
         self._yd_prev = y
         self._r_solved = r_k
@@ -488,6 +493,18 @@ class RateBasedMPC:
         dt = (time.perf_counter() - t0) * 1e3
         return u_k.copy(), StepDiagnostics(dt, iters, status, status_val, True, self._eps.copy(),
                                            n_u, n_x, False, refreshed, osqp_s * 1e3)
+
+    def _authority_box(self, u_ff_k: np.ndarray) -> None:
+        """This step's input box: u_ff +- authority inside the hard bounds, over the horizon
+        (the feed-forward of the step is held, as in the prediction)."""
+        np.minimum(np.maximum(u_ff_k - self._auth, self._u_min), self._u_max, out=self._lo)
+        np.maximum(np.minimum(u_ff_k + self._auth, self._u_max), self._u_min, out=self._hi)
+        su = self.scaling.su
+        self._su_lo[:] = self._lo / su
+        self._su_hi[:] = self._hi / su
+        q = self.qp
+        self._l[q.r_u:q.r_xlo] = np.tile(self._su_lo, self.N)
+        self._u[q.r_u:q.r_xlo] = np.tile(self._su_hi, self.N)
 
     def _fallback(self, t0, u_bar, status, status_val, iters, refreshed, x_k, u_ff_k, df0,
                   osqp_s=0.0):
@@ -498,7 +515,7 @@ class RateBasedMPC:
         u_k = u_bar + du
         if not np.isfinite(u_k).all():
             u_k = self._u_prev.copy()
-        u_k = np.minimum(np.maximum(u_k, self._u_min), self._u_max)
+        u_k = np.minimum(np.maximum(u_k, self._lo), self._hi)
         # The solver's iterate is not a solution: the next warm start uses the last solution.
         self._remember(u_k, u_bar, u_ff_k, df0, x_k)
         dt = (time.perf_counter() - t0) * 1e3

@@ -38,6 +38,7 @@ class CycleObjectiveConfig:
     travel_weight: float = 0.5
     travel_max_ratio: float = 2.0
     violation_weight: float = 10.0
+    norm_p: float = 1.0
 
     @classmethod
     def from_config(cls, cfg: dict, evaluation_window_s=None,
@@ -55,7 +56,10 @@ class CycleObjectiveConfig:
                   weight=float(cfg.get("weight", 1.0)),
                   travel_weight=float(cfg.get("travel_weight", 0.5)),
                   travel_max_ratio=float(cfg.get("travel_max_ratio", 2.0)),
-                  violation_weight=float(cfg.get("violation_weight", 10.0)))
+                  violation_weight=float(cfg.get("violation_weight", 10.0)),
+                  norm_p=float(cfg.get("norm_p", 1.0)))
+        if not out.norm_p >= 1:
+            raise InputError(source, "norm_p", "a number >= 1", out.norm_p)
         if not (out.window_s > 0 and out.warm_up_s >= 0 and out.n_windows >= 0):
             raise InputError(source, "window_s/warm_up_s/n_windows",
                              "window_s > 0, warm_up_s >= 0, n_windows >= 0")
@@ -184,7 +188,8 @@ class CycleScore:
 
 
 def cycle_score(stats: dict, ff_stats: dict, cfg: CycleObjectiveConfig) -> CycleScore:
-    """cost = weight * mean over outputs of e_o / e_o(ff only)
+    """cost = weight * (mean over outputs of (e_o / e_o(ff only))^p)^(1/p)   (p = norm_p: 1 the
+              mean, larger p leans on the worse output)
             + travel_weight * sum over actuators of max(0, travel / travel(ff only) - 1)
             + violation_weight * violation;
     margins = (travel / (travel_max_ratio * travel(ff only)) - 1 per actuator, fallbacks)."""
@@ -193,7 +198,8 @@ def cycle_score(stats: dict, ff_stats: dict, cfg: CycleObjectiveConfig) -> Cycle
         e, e_ff = stats[f"e_{o}"], ff_stats[f"e_{o}"]
         if np.isfinite(e) and np.isfinite(e_ff):
             ratios.append(e / max(e_ff, 1e-6))
-    cost = cfg.weight * (float(np.mean(ratios)) if ratios else 0.0)
+    p = cfg.norm_p
+    cost = cfg.weight * (float(np.mean(np.asarray(ratios) ** p)) ** (1.0 / p) if ratios else 0.0)
     margins = []
     for a, _ in ACTUATORS:
         ref = max(ff_stats[f"travel_{a}"], TRAVEL_FLOOR_PCT_PER_S)

@@ -96,6 +96,10 @@ class TuningSpec:
     # t90 targets of single steps {(output, case, point index): t90_max [s]} that replace
     # t90_max_s[output] (e.g. where the plant's response limit shows 2 s cannot be reached).
     t90_max_by_step: Mapping[tuple[str, str, int], float] | None = None
+    # With cycle data (Evaluation): None keeps the steps' margins as constraints; a number
+    # makes them soft, adding this weight times their violation to E, and leaves only the
+    # cycle's margins as constraints.
+    step_violation_weight: float | None = None
 
     def __post_init__(self):
         if set(self.t90_max_s) != set(self.overshoot_max_pct):
@@ -153,6 +157,7 @@ class ObjectiveBreakdown:
     terms: tuple = field(repr=False)
     extra_margins: tuple = ()   # signed margins of the cycle's constraints (CycleScore)
     cycle_cost: float = 0.0     # the cycle's part of tracking_error
+    soft_steps: bool = False    # the steps' margins are in E, not constraints
 
     @property
     def worst_term(self) -> dict | None:
@@ -221,8 +226,13 @@ def objective(metrics, spec: TuningSpec) -> ObjectiveBreakdown:
         v_extra = float(sum(max(g, 0.0) for g in extra))
         E = bd.tracking_error + float(metrics.cycle.cost)
         V = bd.violation + v_extra
+        soft = spec.step_violation_weight is not None
+        if soft:
+            E += float(spec.step_violation_weight) * bd.violation
+            V = v_extra
         return replace(bd, objective=E + spec.big_m * V, tracking_error=E, violation=V,
-                       extra_margins=extra, cycle_cost=float(metrics.cycle.cost))
+                       extra_margins=extra, cycle_cost=float(metrics.cycle.cost),
+                       soft_steps=soft)
     flat = flatten_metrics(metrics)
     outputs = {o for o, _, _, _ in flat}
     if outputs != set(spec.outputs):
@@ -278,9 +288,12 @@ def objective(metrics, spec: TuningSpec) -> ObjectiveBreakdown:
 def constraint_margins(breakdown: ObjectiveBreakdown) -> np.ndarray:
     """Signed margins (g_t90, g_overshoot, g_steady_state) of every term, flat (3 n_terms,),
     then the cycle's (extra_margins)."""
+    extra = np.asarray(breakdown.extra_margins, dtype=float)
+    if breakdown.soft_steps:
+        return extra
     steps = np.array([[t["g_t90"], t["g_overshoot"], t["g_steady_state"]]
                       for t in breakdown.terms], dtype=float).ravel()
-    return np.concatenate([steps, np.asarray(breakdown.extra_margins, dtype=float)])
+    return np.concatenate([steps, extra])
 
 
 @dataclass
@@ -428,7 +441,7 @@ def tune_weights(
             bd = ObjectiveBreakdown(CAP + spec.big_m * v, CAP, v, False, 0, 0, ())
         n_worst_terms[0] = max(n_worst_terms[0], bd.n_terms)
         if n_margins[0] == 0 and bd.terms:  # the constraint size, from the first success
-            n_margins[0] = 3 * len(bd.terms) + len(bd.extra_margins)
+            n_margins[0] = constraint_margins(bd).size
         cache[key] = (bd, metrics)
         history.append((w, bd.objective))
         # Lexicographic: spec met, then a response at all (not a failed evaluate), then J.
