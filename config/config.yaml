@@ -154,11 +154,12 @@ tuning:                        # the study's Section IV, automated
     cycle: whtc
     segment_s: [1200, 1800]    # the only part of a cycle the calibration sees; must be
                                # disjoint from closed_loop.window_s (checked)
-    window_s: 16               # scored seconds per window, after
+    window_s: 30               # scored seconds per window, after
     warm_up_s: 2               # unscored seconds (the loop starts at the equilibrium)
     n_windows: 2               # per region: the windows with most samples in the region
     weight: 1.0                # of the error ratio against feed-forward only's
-    travel_weight: 0.5         # per unit of actuator travel ratio above feed-forward's
+    travel_weight: 0.1         # per unit of actuator travel ratio above feed-forward's (0.5
+                               # froze the VGT: r_vgt at its bound in 8 of 18 pairs)
     travel_max_ratio: 2.0      # constraint: travel <= 2 x feed-forward's, per actuator
     violation_weight: 10.0     # per mean soft-bound violation (0.1 bar, 0.01 x_egr units)
     norm_p: 4                  # the error ratios' 4-norm over the outputs: leans on the worse

@@ -160,3 +160,28 @@ def test_dc_gain_of_a_local_model_is_its_settled_step():
     for _ in range(2000):
         x = m.step(x, np.array([1.0, 0.0]))
     assert np.allclose(m.dc_gain()[:, 0], x, atol=1e-9)
+
+
+def test_soft_steps_move_the_spec_into_E_and_keep_the_cycle_constraints():
+    spec = TuningSpec({"p_im": 2.0, "x_egr": 2.0}, {"p_im": 5.0, "x_egr": 5.0},
+                      step_violation_weight=0.05)
+    slow = _steps(t90_p=3.0)
+    hard = objective(slow, spec)           # no cycle data: the steps stay constraints
+    assert hard.violation > 0 and constraint_margins(hard).size == 3 * hard.n_terms
+    cyc = SimpleNamespace(cost=0.7, margins=(0.5, -0.2, 0.0), stats={})
+    bd = objective(Evaluation(slow, cyc), spec)
+    assert not bd.spec_met
+    assert bd.violation == pytest.approx(0.5)
+    assert bd.tracking_error == pytest.approx(hard.tracking_error + 0.7 + 0.05 * hard.violation)
+    assert np.allclose(constraint_margins(bd), [0.5, -0.2, 0.0])
+
+
+def test_norm_p_leans_on_the_worse_output():
+    cfg1, cfg4 = _cfg(travel_weight=0.0), _cfg(travel_weight=0.0, norm_p=4)
+    ff = {"e_p_im": 0.1, "e_x_egr": 0.01, "travel_egr": 1.0, "travel_vgt": 1.0,
+          "violation": 0.0, "fallbacks": 0.0}
+    lopsided = {**ff, "e_p_im": 0.1, "e_x_egr": 0.002}      # ratios 1.0 and 0.2
+    balanced = {**ff, "e_p_im": 0.07, "e_x_egr": 0.007}     # ratios 0.7 and 0.7
+    assert cycle_score(lopsided, ff, cfg1).cost < cycle_score(balanced, ff, cfg1).cost
+    assert cycle_score(lopsided, ff, cfg4).cost > cycle_score(balanced, ff, cfg4).cost
+    assert cycle_score(lopsided, ff, cfg4).cost == pytest.approx(((1 + 0.2**4) / 2) ** 0.25)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc import (
     MPCConfig,
@@ -283,6 +284,31 @@ def test_input_bounds_hold_exactly(lpv):
         active += d.n_active_input_bounds > 0
     assert solved >= 115
     assert active > 100
+
+
+def test_authority_keeps_inputs_near_the_feed_forward(lpv):
+    """mpc.authority_pct: with a target beyond reach the plan saturates at u_ff +- authority
+    (not at the hard bounds), also when the feed-forward moves."""
+    s, f = 1500.0, 40.0
+    auth = (5.0, 8.0)
+    cfg = MPCConfig(x_min=X_MIN, x_max=X_MAX, authority_pct=auth)
+    mpc = RateBasedMPC(lpv, cfg, MPCWeights(r_egr=1e-5, r_vgt=1e-5))
+    loc, x, u0 = start(mpc, lpv, s, f)
+    r = x + np.array([0.8, 0.1])
+    u_ff = u0.copy()
+    at_band = 0
+    for k in range(100):
+        if k == 50:
+            u_ff = u0 + np.array([3.0, -4.0])
+        u, d = mpc.step(x, r, u_ff, s, f)
+        lo = np.maximum(u_ff - auth, 0.0)
+        hi = np.minimum(u_ff + auth, 100.0)
+        assert np.all(u >= lo - 1e-9) and np.all(u <= hi + 1e-9), (k, u, u_ff)
+        at_band += bool(np.any(np.isclose(u, lo, atol=1e-3) | np.isclose(u, hi, atol=1e-3)))
+        x = loc.x_ss + loc.A @ (x - loc.x_ss) + loc.B @ (u - loc.u_ss)
+    assert at_band > 60   # the target is out of reach: the band is what holds the inputs
+    with pytest.raises(InputError, match="authority_pct"):
+        MPCConfig(authority_pct=(0.0, 5.0))
 
 
 def test_state_bounds_hold_within_the_slack(lpv):
