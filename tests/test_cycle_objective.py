@@ -81,9 +81,9 @@ def test_window_stats_and_score_against_feed_forward():
     k = np.arange(n)
     ff = _run(w, 30.0 + (k % 2), 60.0, e_p=0.02, e_x=0.01)   # EGR moves 1 % every sample
     ff_stats = window_stats([ff], [w], dt_s=DT)
-    assert ff_stats["travel_egr"] == pytest.approx(1.0 / DT, rel=1e-9)
-    assert ff_stats["travel_vgt"] == 0.0
-    assert ff_stats["e_p_im"] == pytest.approx(0.02) and ff_stats["e_x_egr"] == pytest.approx(0.01)
+    assert ff_stats["travel_egr_pct_per_s"] == pytest.approx(1.0 / DT, rel=1e-9)
+    assert ff_stats["travel_vgt_pct_per_s"] == 0.0
+    assert ff_stats["e_p_im_bar"] == pytest.approx(0.02) and ff_stats["e_x_egr"] == pytest.approx(0.01)
     same = cycle_score(ff_stats, ff_stats, cfg)
     assert same.cost == pytest.approx(cfg.weight)         # error ratio 1, no extra travel
     assert same.margins[0] == pytest.approx(1 / cfg.travel_max_ratio - 1)
@@ -178,10 +178,10 @@ def test_soft_steps_move_the_spec_into_E_and_keep_the_cycle_constraints():
 
 def test_norm_p_leans_on_the_worse_output():
     cfg1, cfg4 = _cfg(travel_weight=0.0), _cfg(travel_weight=0.0, norm_p=4)
-    ff = {"e_p_im": 0.1, "e_x_egr": 0.01, "travel_egr": 1.0, "travel_vgt": 1.0,
-          "violation": 0.0, "fallbacks": 0.0}
-    lopsided = {**ff, "e_p_im": 0.1, "e_x_egr": 0.002}      # ratios 1.0 and 0.2
-    balanced = {**ff, "e_p_im": 0.07, "e_x_egr": 0.007}     # ratios 0.7 and 0.7
+    ff = {"e_p_im_bar": 0.1, "e_x_egr": 0.01, "travel_egr_pct_per_s": 1.0,
+          "travel_vgt_pct_per_s": 1.0, "violation": 0.0, "fallbacks": 0.0}
+    lopsided = {**ff, "e_p_im_bar": 0.1, "e_x_egr": 0.002}      # ratios 1.0 and 0.2
+    balanced = {**ff, "e_p_im_bar": 0.07, "e_x_egr": 0.007}     # ratios 0.7 and 0.7
     assert cycle_score(lopsided, ff, cfg1).cost < cycle_score(balanced, ff, cfg1).cost
     assert cycle_score(lopsided, ff, cfg4).cost > cycle_score(balanced, ff, cfg4).cost
     assert cycle_score(lopsided, ff, cfg4).cost == pytest.approx(((1 + 0.2**4) / 2) ** 0.25)

@@ -305,8 +305,9 @@ def limit_columns(limits: pd.DataFrame | None, points: list[OperatingPoint]) -> 
     return row
 
 
-CYCLE_COLUMNS = ("e_p_im", "e_x_egr", "travel_egr", "travel_vgt", "ff_e_p_im", "ff_e_x_egr",
-                 "ff_travel_egr", "ff_travel_vgt", "n_in_region")
+CYCLE_COLUMNS = ("e_p_im_bar", "e_x_egr", "travel_egr_pct_per_s", "travel_vgt_pct_per_s",
+                 "ff_e_p_im_bar", "ff_e_x_egr", "ff_travel_egr_pct_per_s",
+                 "ff_travel_vgt_pct_per_s", "n_in_region")
 
 
 def cycle_row(stats: dict | None) -> dict:

@@ -104,6 +104,11 @@ class Study:
     def controllers(self) -> list[str]:
         return list(self.config["closed_loop"]["controllers"])
 
+    @property
+    def robustness_controllers(self) -> list[str]:
+        """The Monte Carlo's controllers: the cycles' without the fuel-term comparison."""
+        return [c for c in self.controllers if not c.endswith("_fuel_off")]
+
     def samples(self, seconds: float) -> int:
         return int(round(seconds / self.dt))
 

@@ -974,8 +974,8 @@ def test_robustness_samples(study, dag):
         for i in range(rob["n_samples"]):
             rel = f"robustness/{cycle}/sample_{i}.parquet"
             df = study.parquet(rel)
-            check_rows(df, len(study.controllers), rel)
-            assert sorted(df.controller) == sorted(study.controllers), rel
+            check_rows(df, len(study.robustness_controllers), rel)
+            assert sorted(df.controller) == sorted(study.robustness_controllers), rel
             assert (df["sample"] == i).all(), rel
             check_robustness_rows(df, rob, rel)
             draws = df[ROBUSTNESS_GROUPS + ["map_offset_bar", "x_egr_bias_fraction"]]
@@ -983,7 +983,7 @@ def test_robustness_samples(study, dag):
             per_sample.append(df)
         rel = f"robustness/{cycle}/samples.parquet"
         all_ = study.parquet(rel)
-        check_rows(all_, rob["n_samples"] * len(study.controllers), rel)
+        check_rows(all_, rob["n_samples"] * len(study.robustness_controllers), rel)
         check_robustness_rows(all_, rob, rel)
         want = pd.concat(per_sample, ignore_index=True)
         key = ["sample", "controller"]
@@ -1006,8 +1006,8 @@ def test_robustness_table(study, dag):
         cols += [f"{c}_worst" for c in VIOLATION_COLUMNS]
         check_columns(t, cols, rel)
         check_finite(t, rel)
-        check_rows(t, len(study.controllers), rel)
-        assert sorted(t.controller) == sorted(study.controllers), rel
+        check_rows(t, len(study.robustness_controllers), rel)
+        assert sorted(t.controller) == sorted(study.robustness_controllers), rel
         assert (t.cycle == cycle).all() and (t.n_samples == rob["n_samples"]).all(), rel
         assert pd.api.types.is_integer_dtype(t.qp_failures_total), rel
         samples = study.parquet(f"robustness/{cycle}/samples.parquet")

@@ -17,8 +17,9 @@ import pandas as pd
 
 from airpath.errors import InputError
 
-OUTPUTS = (("p_im", "p_im_bar", "p_im_trg_bar"), ("x_egr", "x_egr", "x_egr_trg"))
-ACTUATORS = (("egr", "u_egr_pct"), ("vgt", "u_vgt_pct"))
+# (statistic name with its unit, measured column, target column) and (travel name, column)
+OUTPUTS = (("p_im_bar", "p_im_bar", "p_im_trg_bar"), ("x_egr", "x_egr", "x_egr_trg"))
+ACTUATORS = (("egr_pct_per_s", "u_egr_pct"), ("vgt_pct_per_s", "u_vgt_pct"))
 TRAVEL_FLOOR_PCT_PER_S = 0.5   # feed-forward travel below this counts as this (no 0 division)
 
 
@@ -138,8 +139,8 @@ def tracking_activity(df: pd.DataFrame) -> np.ndarray:
 def window_stats(runs: list[pd.DataFrame], windows: list[CycleWindow],
                  x_min=None, x_max=None, dt_s: float = 0.02) -> dict[str, float]:
     """Pooled over the windows: mean |error| of each output over the in-region samples
-    (``e_p_im``, ``e_x_egr``; NaN without any), actuator travel over the scored samples
-    (``travel_egr``, ``travel_vgt`` [%/s]), mean soft-bound violation of the true outputs
+    (``e_p_im_bar``, ``e_x_egr``; NaN without any), actuator travel over the scored samples
+    (``travel_egr_pct_per_s``, ``travel_vgt_pct_per_s``), mean soft-bound violation of the true outputs
     (``violation``, in units of 0.1 bar / 0.01 x_egr) and the count of QP fallbacks."""
     err = {o: [] for o, _, _ in OUTPUTS}
     moves = {a: 0.0 for a, _ in ACTUATORS}
