@@ -83,7 +83,8 @@ def test_window_stats_and_score_against_feed_forward():
     ff_stats = window_stats([ff], [w], dt_s=DT)
     assert ff_stats["travel_egr_pct_per_s"] == pytest.approx(1.0 / DT, rel=1e-9)
     assert ff_stats["travel_vgt_pct_per_s"] == 0.0
-    assert ff_stats["e_p_im_bar"] == pytest.approx(0.02) and ff_stats["e_x_egr"] == pytest.approx(0.01)
+    assert ff_stats["e_p_im_bar"] == pytest.approx(0.02)
+    assert ff_stats["e_x_egr"] == pytest.approx(0.01)
     same = cycle_score(ff_stats, ff_stats, cfg)
     assert same.cost == pytest.approx(cfg.weight)         # error ratio 1, no extra travel
     assert same.margins[0] == pytest.approx(1 / cfg.travel_max_ratio - 1)

@@ -140,8 +140,9 @@ def window_stats(runs: list[pd.DataFrame], windows: list[CycleWindow],
                  x_min=None, x_max=None, dt_s: float = 0.02) -> dict[str, float]:
     """Pooled over the windows: mean |error| of each output over the in-region samples
     (``e_p_im_bar``, ``e_x_egr``; NaN without any), actuator travel over the scored samples
-    (``travel_egr_pct_per_s``, ``travel_vgt_pct_per_s``), mean soft-bound violation of the true outputs
-    (``violation``, in units of 0.1 bar / 0.01 x_egr) and the count of QP fallbacks."""
+    (``travel_egr_pct_per_s``, ``travel_vgt_pct_per_s``), mean soft-bound violation of the
+    true outputs (``violation``, in units of 0.1 bar / 0.01 x_egr) and the count of QP
+    fallbacks."""
     err = {o: [] for o, _, _ in OUTPUTS}
     moves = {a: 0.0 for a, _ in ACTUATORS}
     n_scored, viol, fallbacks = 0, 0.0, 0
