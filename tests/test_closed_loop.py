@@ -9,6 +9,7 @@ from airpath.closed_loop import FeedForwardOnly, run_closed_loop, step_trajector
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.control.pi import GainScheduledPI, PIGains
 from airpath.engine.steady_state import equilibrium
+from airpath.errors import InputError
 from airpath.mpc import MPCConfig, MPCWeights
 from airpath.robustness import perturbed_params
 
@@ -104,6 +105,30 @@ def test_pi_anti_windup_keeps_inputs_in_bounds_and_recovers():
         if np.all(u < 100.0) or steps > 100:
             break
     assert steps < 25
+
+
+@pytest.mark.parametrize("form", ["error", "input"])
+def test_pi_integral_action_follows_the_region_entered(form):
+    """After 2 s of a constant p_im error in region 1 (ki_vgt 10), the VGT offset in region 2
+    (ki_vgt 1) is ki_2 * integral in the error form, the carried ki_1 * integral otherwise."""
+    from airpath.tuning.regions import RegionTable
+
+    regions = RegionTable(np.array([1000.0, 2000.0]), np.array([10.0, 50.0]),
+                          np.array([[1, 1], [2, 2]]))
+    gains = {1: PIGains(kp_vgt=0.0, ki_vgt=10.0, kp_egr=0.0, ki_egr=0.0),
+             2: PIGains(kp_vgt=0.0, ki_vgt=1.0, kp_egr=0.0, ki_egr=0.0)}
+    pi = GainScheduledPI(gains, regions, dt_s=0.02, integrator=form)
+    u_ff = np.array([40.0, 50.0])
+    pi.reset(np.zeros(2), u_ff, u_ff)
+    e_p = 0.1   # bar, for 100 steps of 0.02 s: integral 0.2 bar s
+    for _ in range(100):
+        pi.step(np.array([1.0, 0.2]), np.array([1.0 + e_p, 0.2]), u_ff, 1000.0, 30.0)
+    u, _ = pi.step(np.array([1.0, 0.2]), np.array([1.0, 0.2]), u_ff, 2000.0, 30.0)
+    expected = (1.0 if form == "error" else 10.0) * e_p * 2.0
+    assert u[1] - u_ff[1] == pytest.approx(expected, rel=1e-9)
+    assert u[0] == pytest.approx(u_ff[0])
+    with pytest.raises(InputError, match="integrator"):
+        GainScheduledPI(gains, regions, integrator="velocity")
 
 
 def test_perturbed_plant_differs_only_in_the_perturbed_parameters(params):

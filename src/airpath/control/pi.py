@@ -1,12 +1,13 @@
 """A production-style baseline: feed-forward plus two gain-scheduled PI loops with anti-windup.
 
 VGT [% closed] acts on p_im (closing the turbine raises boost), EGR [% open] on x_egr (opening
-the valve raises the EGR rate): u = u_ff + kp e + I, e = r - x, with the integrator I in input
-units. Anti-windup by back-calculation: when the commanded input saturates at [u_min, u_max],
+the valve raises the EGR rate): u = u_ff + kp e + I, e = r - x, I [input units]. Anti-windup by back-calculation: when the commanded input saturates at [u_min, u_max],
 the integrator is driven towards the saturated value with time constant ``t_track_s``, so it
 does not wind up and the loop recovers as soon as the input leaves the bound. The gains are
-scheduled by the operating point's calibration region, like the MPC weights; keeping I in input
-units makes a gain switch cause only a proportional-term step, not an integrator jump.
+scheduled by the operating point's calibration region, like the MPC weights. The integrator
+holds the integral of the error, so I = ki(region) * integral: a region's own ki sets its
+integral action at once (docs/pi-integrator-form.md; the bumpless form with I in input units,
+``integrator="input"``, carried what one region integrated into regions with a small ki).
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ class GainScheduledPI:
 
     def __init__(self, gains: dict[int, PIGains], regions: RegionTable | None = None,
                  dt_s: float = 0.02, u_min=(0.0, 0.0), u_max=(100.0, 100.0),
-                 t_track_s: float = 0.2):
+                 t_track_s: float = 0.2, integrator: str = "error"):
         if not gains:
             raise InputError("pi", "gains", "at least one gain set")
         if regions is None and len(gains) != 1:
@@ -57,6 +58,12 @@ class GainScheduledPI:
             raise InputError("pi", "dt_s/t_track_s", "positive times")
         self.gains = dict(gains)
         self.regions = regions
+        if integrator not in ("input", "error"):
+            raise InputError("pi", "integrator", "'input' or 'error'", integrator)
+        # "input": I in input units, bumpless at a gain switch, but what one region's gain
+        # integrated stays when the next region's is small; "error": the integral of the error,
+        # I = ki * integral, so the region's own ki sets its integral action at once.
+        self.integrator = integrator
         self.dt = float(dt_s)
         self.t_track = float(t_track_s)
         # Input order everywhere: [EGR, VGT]; the EGR loop acts on x_egr, VGT on p_im.
@@ -86,6 +93,7 @@ class GainScheduledPI:
     def reset(self, x0, u0, u_ff0) -> None:
         # Start bumpless from the applied input: I = u0 - u_ff0 (zero at a steady start).
         self.integ = np.asarray(u0, float) - np.asarray(u_ff0, float)
+        self.integ_e = None   # "error" form: the integral, set at the first step's gains
 
     def step(self, x_k, r_k, u_ff_k, speed_rpm, fuel_mm3):
         g = self._gains_at(speed_rpm, fuel_mm3)
@@ -93,9 +101,15 @@ class GainScheduledPI:
         kp = np.array([g.kp_egr, g.kp_vgt])
         ki = np.array([g.ki_egr, g.ki_vgt])
         e_u = np.array([e[1], e[0]])  # error seen by each input: EGR <- x_egr, VGT <- p_im
+        if self.integrator == "error":
+            if self.integ_e is None:
+                self.integ_e = np.divide(self.integ, ki, out=np.zeros(2), where=ki > 0)
+            self.integ = ki * self.integ_e
         u_unsat = np.asarray(u_ff_k, float) + kp * e_u + self.integ
         u = np.minimum(np.maximum(u_unsat, self.u_min), self.u_max)
         # Integrate the error, and bleed off what the actuator could not deliver.
         self.integ = self.integ + self.dt * (ki * e_u + (u - u_unsat) / self.t_track)
+        if self.integrator == "error":
+            self.integ_e = np.divide(self.integ, ki, out=np.zeros(2), where=ki > 0)
         sat = int(np.sum(u != u_unsat))
         return u, StepInfo(status="pi_saturated" if sat else "pi", iterations=0)
