@@ -1,7 +1,8 @@
 """A production-style baseline: feed-forward plus two gain-scheduled PI loops with anti-windup.
 
 VGT [% closed] acts on p_im (closing the turbine raises boost), EGR [% open] on x_egr (opening
-the valve raises the EGR rate): u = u_ff + kp e + I, e = r - x, I [input units]. Anti-windup by back-calculation: when the commanded input saturates at [u_min, u_max],
+the valve raises the EGR rate): u = u_ff + kp e + I, e = r - x, I [input units]. Anti-windup
+by back-calculation: when the commanded input saturates at [u_min, u_max],
 the integrator is driven towards the saturated value with time constant ``t_track_s``, so it
 does not wind up and the loop recovers as soon as the input leaves the bound. The gains are
 scheduled by the operating point's calibration region, like the MPC weights. The integrator
