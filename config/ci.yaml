@@ -70,7 +70,7 @@ tuning:
     method: cobyqa
     max_evaluations: 6
     seed: 0
-    start_log10: {x_egr_priority: 0.0, r_egr: 1.0, r_vgt: 1.0}
+    start_log10: {x_egr_priority: -1.0, r_egr: 0.5, r_vgt: 1.0}
     bounds_log10:
       x_egr_priority: [-1.5, 1.0]
       r_egr: [-1.0, 3.0]

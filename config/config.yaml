@@ -170,7 +170,8 @@ tuning:                        # the study's Section IV, automated
     method: cobyqa
     max_evaluations: 40
     seed: 0
-    start_log10: {x_egr_priority: 0.0, r_egr: 1.0, r_vgt: 1.0}
+    start_log10: {x_egr_priority: -1.0, r_egr: 0.5, r_vgt: 1.0}   # near the best of a grid on the
+                               # WHTC 1200-1800 s windows of regions 2 and 3
     bounds_log10:
       x_egr_priority: [-2.5, 1.0]  # q_x_egr = q_p_im * priority * x_egr_scale^2: both stay in
                                    # the cost (free, the search switched x_egr off in places)
