@@ -13,7 +13,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 # Wall-clock measurements differ between any two runs; everything else must be identical.
-TIMING = ("solve_time",)
+TIMING = ("solve_time", "run_time_")   # measured times differ between runs
 
 
 def _snakemake(*args, **kw):

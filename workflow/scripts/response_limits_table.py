@@ -12,10 +12,9 @@ def main(log, smk):
     table = pd.concat([p for p in parts if len(p)], ignore_index=True)
     table = table.sort_values(["region", "speed_rpm", "fuel_mm3", "case", "output"],
                               kind="stable").reset_index(drop=True)
-    log.info("%d cases, %.1f s CPU in all (%.1f s per case at most)\n%s",
-             table.drop_duplicates(["region", "point", "case"]).shape[0],
-             table.drop_duplicates(["region", "point", "case"]).cpu_s.sum(), table.cpu_s.max(),
-             table.to_string())
+    cases = table.drop_duplicates(["region", "point", "case"])
+    log.info("%d cases, %.1f s CPU in all (%.1f s per case at most)\n%s", len(cases),
+             cases.run_time_cpu_s.sum(), table.run_time_cpu_s.max(), table.to_string())
     write_parquet(table, smk.output.table)
     write_csv(table, smk.output.csv)
 

@@ -58,7 +58,7 @@ SERIES_COLUMNS = ("t_s", "speed_rpm", "fuel_mm3", "p_im_trg_bar", "x_egr_trg", "
 TABLE_COLUMNS = ("region", "point", "speed_rpm", "fuel_mm3", "fuel_to_mm3", "case", "output",
                  "t90_s", "t90_eff_s", "t90_first_s", "overshoot_pct", "steady_state_error_pct",
                  "max_progress", "status", "objective_s", "objective_ff_s", "iterations",
-                 "evaluations", "converged", "n_blocks", "cpu_s")
+                 "evaluations", "converged", "n_blocks", "run_time_cpu_s")
 
 
 @dataclass(frozen=True)
@@ -323,7 +323,7 @@ def empty_limit_table() -> pd.DataFrame:
              "overshoot_pct": "float64", "steady_state_error_pct": "float64",
              "max_progress": "float64", "objective_s": "float64", "objective_ff_s": "float64",
              "iterations": "int64", "evaluations": "int64", "converged": "bool",
-             "n_blocks": "int64", "cpu_s": "float64"}
+             "n_blocks": "int64", "run_time_cpu_s": "float64"}
     return pd.DataFrame({c: pd.Series(dtype=types.get(c, "object")) for c in TABLE_COLUMNS})
 
 
@@ -365,7 +365,7 @@ def response_limits(params: EngineParams, cases: list[LimitCase], dt_s: float, s
                          "objective_ff_s": info["objective_ff_s"],
                          "iterations": info["iterations"], "evaluations": info["evaluations"],
                          "converged": info["converged"], "n_blocks": info["n_blocks"],
-                         "cpu_s": info["cpu_s"]})
+                         "run_time_cpu_s": info["cpu_s"]})
         if log is not None:
             log.info("%s %s: J %.4f s (feed-forward %.4f s), %d iterations, %d batched "
                      "simulations, %.1f s CPU; t90 p_im %s s, x_egr %s s", c.point, c.case,
