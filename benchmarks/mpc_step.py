@@ -68,7 +68,7 @@ import osqp
 import scipy.sparse as sp
 import yaml
 
-from airpath.calibration import mpc_weights
+from airpath.calibration import mpc_weights, search_order
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig, MPCWeights, RateBasedMPC
 from airpath.mpc.synthetic import synthetic_lpv
@@ -344,12 +344,14 @@ def tracking(run, skip=0):
 def draw_weights(n, tuning_cfg, rng):
     """n weight sets log-uniform within tuning.search.bounds_log10: (log10 values, MPCWeights)."""
     bounds = tuning_cfg["search"]["bounds_log10"]
-    names = ("q_p_im", "x_egr_priority", "r_egr", "r_vgt")
+    names = search_order(bounds)   # q_p_im only where it is searched (else fixed)
     lo = np.array([bounds[k][0] for k in names], float)
     hi = np.array([bounds[k][1] for k in names], float)
-    logs = rng.uniform(lo, hi, size=(n, 4))
+    logs = rng.uniform(lo, hi, size=(n, len(names)))
     scale = float(tuning_cfg["x_egr_scale"])
-    ws = [mpc_weights(dict(zip(names, 10.0 ** row, strict=True)), scale) for row in logs]
+    p_im_scale = float(tuning_cfg.get("p_im_scale_bar", 0.1))
+    ws = [mpc_weights(dict(zip(names, 10.0 ** row, strict=True)), scale, p_im_scale)
+          for row in logs]
     return [dict(zip(names, map(float, row), strict=True)) for row in logs], ws
 
 
