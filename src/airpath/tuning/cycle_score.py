@@ -10,7 +10,7 @@ sample, since the same weights drive the whole window.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass, fields
 
 import numpy as np
 import pandas as pd
@@ -52,13 +52,12 @@ class CycleObjectiveConfig:
             if seg[0] < b and a < seg[1]:
                 raise InputError(source, "segment_s", f"a segment disjoint from the evaluation "
                                  f"window closed_loop.window_s [{a:g}, {b:g}] s", list(seg))
+        # The optional weights default to the dataclass's own values.
+        optional = {f.name: float(cfg[f.name]) for f in fields(cls)
+                    if f.default is not MISSING and f.name in cfg}
         out = cls(cycle=str(cfg["cycle"]), segment_s=seg, window_s=float(cfg["window_s"]),
                   warm_up_s=float(cfg["warm_up_s"]), n_windows=int(cfg["n_windows"]),
-                  weight=float(cfg.get("weight", 1.0)),
-                  travel_weight=float(cfg.get("travel_weight", 0.5)),
-                  travel_max_ratio=float(cfg.get("travel_max_ratio", 2.0)),
-                  violation_weight=float(cfg.get("violation_weight", 10.0)),
-                  norm_p=float(cfg.get("norm_p", 1.0)))
+                  **optional)
         if not out.norm_p >= 1:
             raise InputError(source, "norm_p", "a number >= 1", out.norm_p)
         if not (out.window_s > 0 and out.warm_up_s >= 0 and out.n_windows >= 0):
