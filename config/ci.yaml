@@ -66,6 +66,9 @@ tuning:
     window_s: 6
     warm_up_s: 1
     n_windows: 1
+    travel_weight: 0.1           # as the full study: the same objective on less data
+    norm_p: 4
+    step_violation_weight: 0.05
   search:
     method: cobyqa
     max_evaluations: 6
