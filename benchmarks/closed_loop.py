@@ -25,7 +25,8 @@ def main() -> None:
     ap.add_argument("--results", default=None, help="artefact folder with plant/ and lpv/")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    from airpath.closed_loop import FeedForwardOnly, run_closed_loop
+    from airpath.closed_loop import run_closed_loop
+    from airpath.control.base import FeedForwardOnly
     from airpath.control.mpc_controller import RegionScheduledMPC
     from airpath.engine.cycles import denormalise, load_cycle, resample
     from airpath.engine.torque import cycle_trajectory

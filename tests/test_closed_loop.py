@@ -5,7 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from airpath.closed_loop import FeedForwardOnly, run_closed_loop, step_trajectory
+from airpath.closed_loop import run_closed_loop, step_trajectory
+from airpath.control.base import FeedForwardOnly
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.control.pi import GainScheduledPI, PIGains
 from airpath.engine.steady_state import equilibrium

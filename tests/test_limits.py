@@ -89,7 +89,8 @@ def test_tighter_bounds_hold(params, rise):
 
 
 def test_the_limit_is_faster_in_p_im_than_the_feed_forward_alone(params, rise, limit, config):
-    from airpath.closed_loop import FeedForwardOnly, run_closed_loop
+    from airpath.closed_loop import run_closed_loop
+    from airpath.control.base import FeedForwardOnly
 
     desired = desired_responses(config["tuning"]["desired"], DT)
     min_step = config["tuning"]["min_step"]

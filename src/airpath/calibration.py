@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from airpath.closed_loop import Controller, run_closed_loop, step_trajectory
+from airpath.closed_loop import run_closed_loop, step_trajectory
+from airpath.control.base import Controller
 from airpath.engine.params import EngineParams
 from airpath.engine.steady_state import equilibrium
 from airpath.engine.torque import OperatingMaps
@@ -209,7 +210,7 @@ def prepare_cycle_windows(params: EngineParams, traj: pd.DataFrame, region_of_sa
                           region: int, cycle_cfg, dt_s: float, substeps: int) -> list:
     """The region's windows of the cycle segment (airpath.tuning.cycle_score.choose_windows),
     each with feed-forward only's run over it as its reference."""
-    from airpath.closed_loop import FeedForwardOnly
+    from airpath.control.base import FeedForwardOnly
     from airpath.engine.torque import cycle_window
     from airpath.tuning.cycle_score import choose_windows, tracking_activity
 

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 
-from airpath.closed_loop import Controller, FeedForwardOnly
+from airpath.control.base import Controller, FeedForwardOnly
 from airpath.control.mpc_controller import RegionScheduledMPC, weights_by_region
 from airpath.errors import InputError
 from airpath.lpv import LPVModel

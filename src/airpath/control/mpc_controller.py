@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from airpath.closed_loop import StepInfo
+from airpath.control.base import StepInfo
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig, MPCWeights, RateBasedMPC

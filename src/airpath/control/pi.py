@@ -18,7 +18,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import pandas as pd
 
-from airpath.closed_loop import StepInfo
+from airpath.control.base import StepInfo
 from airpath.errors import InputError
 from airpath.tuning.regions import RegionTable
 
