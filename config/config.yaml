@@ -5,7 +5,7 @@ results_dir: results           # every artefact and log lands below this folder
 
 engine:
   parameters_file: resources/engine/parameters.csv  # published Wahlstrom-Eriksson set (13 L)
-  displacement_l: 4.5          # rescaled engine (design note: plant-model.md)
+  displacement_l: 4.5          # rescaled engine (docs/plant-model.md)
   n_cyl: 4
   rated_speed_rpm: 2800
   idle_speed_rpm: 800
@@ -111,8 +111,7 @@ figures:
   ahead_points: [{speed_rpm: 1200, fuel_mm3: 20}, {speed_rpm: 2400, fuel_mm3: 80}]
 
 mpc:                           # the study's rate-based MPC (Section III)
-  horizon: 50                  # N, steps of dt_s
-  dt_s: 0.02
+  horizon: 50                  # N, steps of numerics.dt_control_s (the MPC's period)
   x_min: [0.9, 0.0]            # soft state bounds: p_im [bar], x_egr [-]
   x_max: [3.5, 0.5]
   u_min: [0.0, 0.0]            # hard input bounds: EGR [% open], VGT [% closed]

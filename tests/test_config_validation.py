@@ -117,7 +117,7 @@ BAD = [
     ("idle speed at the grid's top", {"engine": {"idle_speed_rpm": 1400},
                                       "grid": {"speed_rpm": [800, 1400]}},
      "engine.idle_speed_rpm"),
-    ("dt of the MPC not the control period", {"mpc": {"dt_s": 0.01}}, "mpc.dt_s"),
+    ("a period of the MPC's own (it is numerics.dt_control_s)", {"mpc": {"dt_s": 0.01}}, "dt_s"),
     ("window end before start", {"closed_loop": {"window_s": [600, 0]}}, "closed_loop.window_s"),
     ("unknown controller", {"closed_loop": {"controllers": ["mpc_A", "lqr"]}},
      "closed_loop.controllers"),

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from airpath.report import findings as fd
-from airpath.report.html import build_report, parse_run_times, write_text_atomic
+from airpath.report.html import build_report, run_times, write_text_atomic
 
 PNG = b"\x89PNG\r\n\x1a\n" + b"not really an image"
 
@@ -83,11 +83,13 @@ def write_run(root, step=None, validation=None, closed=None, tip=None, figures=(
     for name in figures:
         (root / "figures" / f"{name}.png").write_bytes(PNG)
     return dict(step_comparison=root / "plant" / "step_thermal_comparison.parquet",
-                validation=[root / "tables" / "model_validation_whtc.csv"],
-                closed_loop=[root / "tables" / "closed_loop_whtc.csv"],
-                tip_in_out=root / "tables" / "tip_in_out.csv", results_dir=root,
-                config={"cycles": {"whtc": {"file": "x.csv"}}, "mpc": {"dt_s": 0.02}},
-                period_ms=20.0)
+                validation={"whtc": root / "tables" / "model_validation_whtc.csv"},
+                closed_loop={"whtc": root / "tables" / "closed_loop_whtc.csv"},
+                tip_in_out=root / "tables" / "tip_in_out.csv",
+                tables=sorted((root / "tables").glob("*.csv")),
+                figures=sorted((root / "figures").glob("*.png")), benchmarks=[],
+                benchmarks_dir=root / "benchmarks", results_dir=root,
+                config={"cycles": {"whtc": {"file": "x.csv"}}}, period_ms=20.0)
 
 
 def verdicts(findings, fid, contains=""):
@@ -238,38 +240,32 @@ def test_atomic_write(tmp_path):
 
 
 def test_run_times_sum_per_stage(tmp_path):
-    logs = tmp_path / "logs"
+    root = tmp_path / "benchmarks"
+    header = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
 
-    def log(rel, *lines):
-        p = logs / rel
+    def bench(rel, wall_s, cpu_s):
+        p = root / rel
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text("".join(f"{ln}\n" for ln in lines))
+        p.write_text(header + f"{wall_s}\t0:00:01\t1\t1\t1\t1\t0\t0\t99\t{cpu_s}\n")
         return p
 
-    log("tuning/A_1.log", "04:00:00 airpath.tune_pair INFO start",
-        "04:00:10 airpath.tune_pair INFO tune_pair done in 12.5 s")
-    log("tuning/A_2.log", "04:00:10 airpath.tune_pair INFO tune_pair done in 7.5 s")
-    log("tuning/B_1.log", "04:00:01 airpath.tune_pair INFO tune_pair failed")  # unfinished
-    log("closed_loop/whtc/mpc_A.log", "x mpc_A whtc: 100% (30000/30000), 8.5 s",
-        "x airpath.closed_loop INFO closed_loop done in 8.9 s")
-    log("closed_loop/tip_in_out.log", "x airpath.tip_in_out INFO tip_in_out done in 1.1 s")
-    log("solo.log", "x airpath.solo INFO solo done in 2 s")
-    own = log("report/report.log", "x airpath.report INFO report done in 100.0 s")
-    t = parse_run_times(logs, exclude=[own]).set_index("stage")
+    files = [bench("tuning/A_1.tsv", 12.5, 12.0), bench("tuning/A_2.tsv", 7.5, 7.0),
+             bench("closed_loop/whtc/mpc_A.tsv", 8.9, 8.8),
+             bench("closed_loop/tip_in_out.tsv", 1.1, 1.0), bench("solo.tsv", 2.0, 1.5)]
+    bench("tuning/left_from_an_earlier_config.tsv", 100.0, 100.0)   # not declared: not counted
+    t = run_times(files, root).set_index("stage")
     assert list(t.index) == ["closed_loop", "solo", "tuning", "total"]
-    assert t.loc["tuning", "seconds"] == pytest.approx(20.0)
-    assert (t.loc["tuning", "logs"], t.loc["tuning", "finished"]) == (3, 2)
-    assert t.loc["closed_loop", "seconds"] == pytest.approx(10.0)
-    assert t.loc["solo", "seconds"] == pytest.approx(2.0)
-    assert t.loc["total", "seconds"] == pytest.approx(32.0)
-    assert t.loc["total", "logs"] == 6
-    assert parse_run_times(logs).set_index("stage").loc["total", "seconds"] == \
-        pytest.approx(132.0)
+    assert t.loc["tuning", "wall_s"] == pytest.approx(20.0)
+    assert t.loc["tuning", "cpu_s"] == pytest.approx(19.0)
+    assert t.loc["tuning", "jobs"] == 2
+    assert t.loc["closed_loop", "wall_s"] == pytest.approx(10.0)
+    assert t.loc["total", "wall_s"] == pytest.approx(32.0)
+    assert t.loc["total", "jobs"] == 5
 
 
-def test_run_times_without_logs(tmp_path):
-    t = parse_run_times(tmp_path / "nothing")
-    assert list(t.stage) == ["total"] and t.seconds.iloc[0] == 0.0
+def test_run_times_without_benchmarks(tmp_path):
+    t = run_times([], tmp_path)
+    assert list(t.stage) == ["total"] and t.wall_s.iloc[0] == 0.0
 
 
 def test_ecu_note_scales_the_measured_step_times():

@@ -5,10 +5,8 @@ import pandas as pd
 import pytest
 
 from airpath.errors import InputError
+from airpath.study import REGION_LABELS, REGION_NAMES, REGIONS
 from airpath.tuning import (
-    REGION_LABELS,
-    REGION_NAMES,
-    REGIONS,
     RegionTable,
     RegionThresholds,
     assign_regions,

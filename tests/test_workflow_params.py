@@ -11,7 +11,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RULES = ROOT / "workflow" / "rules"
 # helpers of common.smk whose return value is canonical()
-CANONICAL_HELPERS = ("canonical(", "controller_params", "tuning_params(", "limits_params(")
+CANONICAL_HELPERS = ("canonical(", "controller_params", "tuning_params(", "limits_params(",
+                     "plant_params(", "mpc_params(", "input_bounds(")
 CONFIG_NAMES = re.compile(r"\b(config|ROBUST|CONTROLLERS|CYCLES|MODELS)\b")
 
 
@@ -29,7 +30,7 @@ def params_entries() -> list[tuple[str, str, str]]:
             if re.match(r"^    \w+:", line):
                 in_params = line.strip() == "params:"
                 continue
-            if in_params and re.match(r"^        \w+=", line):
+            if in_params and re.match(r"^        (\w+=|\*\*)", line):
                 out.append((path.name, rule, line.strip()))
     return out
 
@@ -43,7 +44,7 @@ def test_the_parser_sees_the_params():
 
 def test_config_values_reach_params_canonical():
     bad = [f"{f} rule {r}: {e}" for f, r, e in params_entries()
-           if CONFIG_NAMES.search(e.split("=", 1)[1])
+           if CONFIG_NAMES.search(e.split("=", 1)[-1])
            and not any(h in e for h in CANONICAL_HELPERS)]
     assert not bad, ("params taken from the config without canonical() (key order would "
                      "count):\n" + "\n".join(bad))

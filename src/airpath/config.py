@@ -109,9 +109,6 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
         raise InputError(source, "ident.ridge_lambdas[0]", "0 (plain least squares first)",
                          lams[0])
     mpc = config["mpc"]
-    if abs(mpc["dt_s"] - config["numerics"]["dt_control_s"]) > 1e-12:
-        raise InputError(source, "mpc.dt_s", "the controller period numerics.dt_control_s "
-                         f"({config['numerics']['dt_control_s']:g} s)", mpc["dt_s"])
     for lo, hi in (("x_min", "x_max"), ("u_min", "u_max")):
         for i in range(2):
             if mpc[lo][i] >= mpc[hi][i]:

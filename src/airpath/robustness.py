@@ -12,7 +12,8 @@ The controllers (their LPV models, weights, gains) stay those of the nominal eng
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -44,6 +45,12 @@ class RobustnessSpec:
     map_noise_std_bar: float = 0.005
     x_egr_delay_max_samples: int = 5
     x_egr_bias_max_fraction: float = 0.1
+
+    @classmethod
+    def from_config(cls, section: Mapping) -> RobustnessSpec:
+        """The perturbation ranges of config section ``robustness`` (its other keys, how many
+        samples of which cycles with which seed, are the workflow's)."""
+        return cls(**{f.name: section[f.name] for f in fields(cls) if f.name in section})
 
     def __post_init__(self):
         for g in GROUPS:

@@ -15,10 +15,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from airpath.study import MODELS, REGION_LABELS, REGIONS
+
 pytestmark = pytest.mark.artefacts
 
-MODELS = ("A", "B", "C")
-REGIONS = (1, 2, 3, 4, 5, 6)
 
 # -------------------------------------------------------------------------------------------
 # Generic helpers
@@ -637,7 +637,6 @@ def test_model_validation_table(study, cycle):
 # Tuning: regions, per-(model, region) weights, PI gains
 # -------------------------------------------------------------------------------------------
 
-REGION_LABELS = {1: "LLL", 2: "LLH", 3: "LHL", 4: "HLL", 5: "HLH", 6: "HHL"}
 
 
 def test_regions(study):

@@ -1,21 +1,15 @@
 # Closed-loop stage (the study's Section V): each controller over each cycle, tip-in/out.
 
 
-
-wildcard_constraints:
-    controller="mpc_A|mpc_B|mpc_C|mpc_C_fuel_off|ff_only|pi",
-
-
 rule closed_loop:
     input:
         unpack(controller_inputs),
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         trajectory=res("cycles/{cycle}.parquet"),
     output:
         res("closed_loop/{cycle}/{controller}.parquet"),
     params:
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
+        **plant_params(),
         mpc=controller_params,
         window_s=canonical(config["closed_loop"]["window_s"]),
     resources:
@@ -23,6 +17,8 @@ rule closed_loop:
         runtime=30,
     log:
         res("logs/closed_loop/{cycle}/{controller}.log"),
+    benchmark:
+        res("benchmarks/closed_loop/{cycle}/{controller}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -31,14 +27,16 @@ rule closed_loop:
 
 rule closed_loop_table:
     input:
-        expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
+        **controller_runs("closed_loop/{cycle}/{controller}.parquet"),
     output:
         report(res("tables/closed_loop_{cycle}.csv"), caption="../report/closed_loop.rst",
                category="Closed loop", subcategory="{cycle}"),
     params:
-        mpc=canonical(config["mpc"]),
+        mpc=mpc_params(),
     log:
         res("logs/tables/closed_loop_{cycle}.log"),
+    benchmark:
+        res("benchmarks/tables/closed_loop_{cycle}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -47,25 +45,26 @@ rule closed_loop_table:
 
 rule tip_in_out:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         steady_state=res("plant/steady_state.parquet"),
         weights=res("tuning/weights.parquet"),
         regions=res("tuning/regions.parquet"),
-        lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
+        **model_inputs("lpv/model_{model}.parquet"),
         limits=res("tuning/limits/tip.parquet"),
     output:
         series=res("closed_loop/tip_in_out.parquet"),
         table=report(res("tables/tip_in_out.csv"), caption="../report/tip_in_out.rst",
                      category="Closed loop", subcategory="tip-in/out"),
     params:
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
-        mpc=canonical(config["mpc"]),
+        **plant_params(),
+        mpc=mpc_params(),
         tip=canonical(config["closed_loop"]["tip_in_out"]),
         desired=canonical(config["tuning"]["desired"]),
         spec=canonical(config["tuning"]["spec"]),
     log:
         res("logs/closed_loop/tip_in_out.log"),
+    benchmark:
+        res("benchmarks/closed_loop/tip_in_out.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -74,13 +73,15 @@ rule tip_in_out:
 
 rule figure_closed_loop:
     input:
-        expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
+        **controller_runs("closed_loop/{cycle}/{controller}.parquet"),
     output:
         png=report(res("figures/closed_loop_{cycle}.png"), caption="../report/closed_loop.rst",
                    category="Closed loop", subcategory="{cycle}"),
         pdf=res("figures/closed_loop_{cycle}.pdf"),
     log:
         res("logs/figures/closed_loop_{cycle}.log"),
+    benchmark:
+        res("benchmarks/figures/closed_loop_{cycle}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -96,6 +97,8 @@ rule figure_tip_in_out:
         pdf=res("figures/tip_in_out.pdf"),
     log:
         res("logs/figures/tip_in_out.log"),
+    benchmark:
+        res("benchmarks/figures/tip_in_out.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:

@@ -1,10 +1,12 @@
 # Shared definitions: config checks beyond the schema, the results folder, the canonical form of
 # config values for params:, and the thread cap on a SLURM cluster.
 import os
+import re
 import shutil
 import subprocess
 import sys
 
+from airpath import study
 from airpath.config import check_config
 
 # One BLAS thread per job: the jobs themselves use the cores (small matrices gain nothing).
@@ -68,7 +70,18 @@ cap_threads_at_node_size()
 
 CYCLES = sorted(config["cycles"])
 RESULTS = config["results_dir"]
-MODELS = ["A", "B", "C"]
+MODELS = list(study.MODELS)
+REGIONS = list(study.REGIONS)
+CONTROLLERS = config["closed_loop"]["controllers"]
+# The Monte Carlo runs the study's controllers (not the variants that answer one question).
+ROBUSTNESS_CONTROLLERS = [c for c in CONTROLLERS if study.CONTROLLERS[c].in_robustness]
+
+
+wildcard_constraints:
+    case=study.wildcard_pattern(study.CASES),
+    model=study.wildcard_pattern(study.MODELS),
+    region=study.wildcard_pattern(study.REGIONS),
+    controller=study.wildcard_pattern(study.CONTROLLERS),
 
 
 def res(path):
@@ -89,67 +102,167 @@ def canonical(value):
         return [canonical(v) for v in value]
     return value
 
-CONTROLLERS = config["closed_loop"]["controllers"]
-# The Monte Carlo runs the study's controllers; the variant without Model C's fuel term only
-# the cycles (it answers one question: what the fuel term does).
-ROBUSTNESS_CONTROLLERS = [c for c in CONTROLLERS if not c.endswith("_fuel_off")]
+
+
+# The plant every simulating rule runs: its parameter file (an input) and its config.
+PLANT_INPUT = {"parameters": config["engine"]["parameters_file"]}
+
+
+def plant_params():
+    """params of a rule that simulates the plant: engine and numerics (canonical)."""
+    return {"engine": canonical(config["engine"]), "numerics": canonical(config["numerics"])}
+
+
+def mpc_params(fuel_disturbance=True):
+    """The MPC's config section, with its period from numerics.dt_control_s (one period for the
+    plant's controller and the MPC's model)."""
+    mpc = {**config["mpc"], "dt_s": config["numerics"]["dt_control_s"]}
+    if not fuel_disturbance:
+        mpc["fuel_disturbance"] = False
+    return canonical(mpc)
+
+
+def input_bounds():
+    """The input bounds u_min, u_max [%] (what the PI and the response limits use of mpc)."""
+    return canonical({k: config["mpc"][k] for k in ("u_min", "u_max")})
 
 
 def controller_inputs(wc):
     """The artefacts a controller is built from (none for feed-forward only)."""
-    if wc.controller.startswith("mpc_"):
-        return {"lpv": res(f"lpv/model_{wc.controller[4]}.parquet"),
+    spec = study.CONTROLLERS[wc.controller]
+    if spec.family == "mpc":
+        return {"lpv": res(f"lpv/model_{spec.model}.parquet"),
                 "weights": res("tuning/weights.parquet"),
                 "regions": res("tuning/regions.parquet")}
-    if wc.controller == "pi":
+    if spec.family == "pi":
         return {"pi_gains": res("tuning/pi_gains.parquet"),
                 "regions": res("tuning/regions.parquet")}
     return {}
 
 
 def all_controller_inputs(wc):
-    """The artefacts of every configured controller (for jobs that run them all): lpv_A ...,
-    weights, regions, pi_gains."""
+    """The artefacts of every controller of the Monte Carlo: lpv_A ..., weights, regions,
+    pi_gains."""
     out = {"regions": res("tuning/regions.parquet")}
     for name in ROBUSTNESS_CONTROLLERS:
-        if name.startswith("mpc_"):
-            out[f"lpv_{name[4]}"] = res(f"lpv/model_{name[4]}.parquet")
+        spec = study.CONTROLLERS[name]
+        if spec.family == "mpc":
+            out[f"lpv_{spec.model}"] = res(f"lpv/model_{spec.model}.parquet")
             out["weights"] = res("tuning/weights.parquet")
-        elif name == "pi":
+        elif spec.family == "pi":
             out["pi_gains"] = res("tuning/pi_gains.parquet")
     return out
+
+
+def model_inputs(pattern):
+    """One named input per model: {"lpv_A": pattern with A, ...} (no script parses a path)."""
+    return {f"lpv_{m}": res(pattern.format(model=m)) for m in MODELS}
+
+
+def controller_runs(pattern):
+    """One named input per configured controller, {name: pattern with that controller}
+    (other wildcards of the pattern stay)."""
+    return {c: res(pattern.replace("{controller}", c)) for c in CONTROLLERS}
 
 
 def controller_params(wc):
     """The config a controller is built from: MPC settings for the MPCs, the input bounds for the
     PI, nothing for feed-forward only (so an MPC change does not rerun the others)."""
-    if wc.controller.endswith("_fuel_off"):
-        return canonical({**config["mpc"], "fuel_disturbance": False})
-    if wc.controller.startswith("mpc_"):
-        return canonical(config["mpc"])
-    if wc.controller == "pi":
-        return canonical({"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]})
+    spec = study.CONTROLLERS[wc.controller]
+    if spec.family == "mpc":
+        return mpc_params(spec.fuel_disturbance)
+    if spec.family == "pi":
+        return input_bounds()
     return {}
 
 
+# The tuning config each consumer reads, by name (optional keys only where set): the step
+# experiment and its metrics; what both searches add; each family's own search settings.
+STEP_EXPERIMENT_KEYS = ("desired", "min_step", "points_per_region", "fuel_step_mm3",
+                        "t_before_s", "t_after_s")
+SEARCH_KEYS = STEP_EXPERIMENT_KEYS + ("spec", "regions", "x_egr_scale", "p_im_scale_bar", "cycle")
+SHARED_SEARCH_KEYS = ("method", "max_evaluations", "seed")
+FAMILY_KEYS = {"mpc": {"search": SHARED_SEARCH_KEYS + ("start_log10", "bounds_log10"),
+                       "certificate": None},
+               "pi": {"search": SHARED_SEARCH_KEYS, "pi": None}}
+
+
+def _pick(section, keys):
+    return {k: section[k] for k in keys if k in section}
+
+
 def tuning_params(family):
-    """The tuning config one controller family uses: the MPC weights' start and bounds or the
-    PI gains', not both (the search method, budget and seed serve both); never the response
-    limits' settings (tuning.limits: no controller depends on them)."""
-    tun = {k: v for k, v in config["tuning"].items()
-           if k not in ("pi", "example_point", "limits")}
-    if family == "pi":
-        tun["search"] = {k: v for k, v in tun["search"].items()
-                         if k not in ("start_log10", "bounds_log10")}
-        tun["pi"] = config["tuning"]["pi"]
-        tun.pop("certificate", None)
-    return canonical(tun)
+    """The tuning config one controller family ("mpc" or "pi") uses: the step experiment, the
+    objective and the family's own search section (MPC: start, bounds and the stability
+    certificate; PI: tuning.pi), with the search method, budget and seed both share."""
+    tun = config["tuning"]
+    out = _pick(tun, SEARCH_KEYS)
+    for key, sub in FAMILY_KEYS[family].items():
+        if key in tun:
+            out[key] = tun[key] if sub is None else _pick(tun[key], sub)
+    return canonical(out)
 
 
 def limits_params():
     """The tuning config the response limits use: the step experiment, the metrics' G(z) and
     min_step, and tuning.limits (nothing of the weight search, so a search change does not rerun
     them)."""
-    keys = ("desired", "min_step", "points_per_region", "fuel_step_mm3", "t_before_s",
-            "t_after_s", "limits")
-    return canonical({k: config["tuning"][k] for k in keys})
+    return canonical(_pick(config["tuning"], STEP_EXPERIMENT_KEYS + ("limits",)))
+
+
+# ---------------------------------------------------------------------------------------------
+# The final target list (rule all) and what the report shows of it
+# ---------------------------------------------------------------------------------------------
+ROBUSTNESS_CYCLES = list(config["robustness"]["cycles"])
+
+
+def study_tables():
+    """Every CSV table of the study."""
+    return [*expand(res("tables/model_validation_{cycle}.csv"), cycle=CYCLES),
+            res("tables/tuning_weights.csv"), res("tables/tuning_pi_gains.csv"),
+            res("tables/response_limits.csv"),
+            *expand(res("tables/closed_loop_{cycle}.csv"), cycle=CYCLES),
+            res("tables/tip_in_out.csv"),
+            *expand(res("tables/robustness_{cycle}.csv"), cycle=ROBUSTNESS_CYCLES)]
+
+
+def study_figures():
+    """Every figure of the study (PNG; a PDF is written next to each)."""
+    return [res("figures/step_thermal_comparison.png"), res("figures/setpoint_maps.png"),
+            res("figures/plant_smoothing.png"),
+            *expand(res("figures/model_validation_{cycle}.png"), cycle=CYCLES),
+            res("figures/ident_validation_point.png"), res("figures/ident_ahead_prediction.png"),
+            res("figures/tuning_regions.png"), res("figures/tuning_example.png"),
+            res("figures/response_limits.png"),
+            *expand(res("figures/closed_loop_{cycle}.png"), cycle=CYCLES),
+            res("figures/tip_in_out.png"),
+            *expand(res("figures/solve_times_{cycle}.png"), cycle=CYCLES),
+            *expand(res("figures/robustness_{cycle}.png"), cycle=ROBUSTNESS_CYCLES)]
+
+
+def study_targets():
+    """The final target list: the plant's and the models' artefacts, every table and figure,
+    and the report (which shows the tables and figures of this list)."""
+    return [res("plant/steady_state.parquet"), res("plant/step_thermal_comparison.parquet"),
+            *expand(res("cycles/{cycle}.parquet"), cycle=CYCLES),
+            *expand(res("lpv/model_{model}.parquet"), model=MODELS),
+            res("tuning/weights.parquet"), res("tuning/pi_gains.parquet"),
+            *study_tables(), *study_figures(), res("report.html")]
+
+
+def run_time_files(wc):
+    """The benchmark file of every job of the study but the report's own: each rule's benchmark
+    pattern over the wildcard values the targets use (the Monte Carlo's rules over its cycles)."""
+    values = {"cycle": CYCLES, "controller": CONTROLLERS, "case": list(study.CASES),
+              "model": MODELS, "region": REGIONS, "sample": SAMPLES}
+    out = []
+    for rule in workflow.rules:
+        if rule.benchmark is None or rule.name == "report":
+            continue
+        # the pattern as declared: without the wildcard constraints Snakemake adds to it
+        pattern = re.sub(r"{(\w+),[^}]*}", r"{\1}", str(rule.benchmark))
+        domain = {w: values[w] for w in re.findall(r"{(\w+)}", pattern)}
+        if rule.name in ROBUSTNESS_CYCLE_RULES:
+            domain["cycle"] = ROBUSTNESS_CYCLES
+        out += expand(pattern, **domain)
+    return sorted(set(out))

@@ -1,31 +1,26 @@
 # Identification stage: excitation of Case I / Case II at every grid point, per-point models
 # A, B, C, the LPV tables, and their open-loop validation over the cycles (Table I).
 
-MODEL_CASE = {"A": "I", "B": "II", "C": "II"}
-
-
-wildcard_constraints:
-    case="I|II",
-    model="A|B|C",
-
 
 rule excitation:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         steady_state=res("plant/steady_state.parquet"),
     output:
         res("excitation/case_{case}.parquet"),
     params:
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
+        **plant_params(),
         excitation=canonical(config["excitation"]),
-        experiments=lambda wc: ["egr_vgt"] if wc.case == "I" else ["egr_vgt", "egr_vgt_fuel"],
+        experiments=lambda wc: list(dict.fromkeys(
+            m.experiment for m in study.MODELS.values() if m.case == wc.case)),
     threads: 2
     resources:
         mem_mb=4000,
         runtime=30,
     log:
         res("logs/excitation/case_{case}.log"),
+    benchmark:
+        res("benchmarks/excitation/case_{case}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -34,7 +29,7 @@ rule excitation:
 
 rule identify:
     input:
-        excitation=lambda wc: res(f"excitation/case_{MODEL_CASE[wc.model]}.parquet"),
+        excitation=lambda wc: res(f"excitation/case_{study.MODELS[wc.model].case}.parquet"),
         steady_state=res("plant/steady_state.parquet"),
     output:
         res("ident/model_{model}.parquet"),
@@ -45,6 +40,8 @@ rule identify:
         runtime=20,
     log:
         res("logs/ident/model_{model}.log"),
+    benchmark:
+        res("benchmarks/ident/model_{model}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -60,6 +57,8 @@ rule lpv:
         grid=canonical(config["grid"]),
     log:
         res("logs/lpv/model_{model}.log"),
+    benchmark:
+        res("benchmarks/lpv/model_{model}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -68,16 +67,15 @@ rule lpv:
 
 rule validate:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         trajectory=res("cycles/{cycle}.parquet"),
-        lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
+        **model_inputs("lpv/model_{model}.parquet"),
     output:
         series=res("validation/{cycle}.parquet"),
         table=report(res("tables/model_validation_{cycle}.csv"), caption="../report/validation.rst",
                      category="Identification", subcategory="{cycle}"),
     params:
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
+        **plant_params(),
         validation=canonical(config["validation"]),
         structure=canonical(config["ident"]["structure"]),
         models=canonical(MODELS),
@@ -86,6 +84,8 @@ rule validate:
         runtime=20,
     log:
         res("logs/validation/{cycle}.log"),
+    benchmark:
+        res("benchmarks/validation/{cycle}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -96,7 +96,8 @@ rule figure_ident_point:
     input:
         case_I=res("excitation/case_I.parquet"),
         case_II=res("excitation/case_II.parquet"),
-        models=[res("ident/model_A.parquet"), res("ident/model_C.parquet")],
+        model_A=res("ident/model_A.parquet"),
+        model_C=res("ident/model_C.parquet"),
     output:
         png=report(res("figures/ident_validation_point.png"), caption="../report/ident_point.rst",
                    category="Identification"),
@@ -106,6 +107,8 @@ rule figure_ident_point:
         structure=canonical(config["ident"]["structure"]),
     log:
         res("logs/figures/ident_validation_point.log"),
+    benchmark:
+        res("benchmarks/figures/ident_validation_point.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -115,7 +118,7 @@ rule figure_ident_point:
 rule figure_ahead_prediction:
     input:
         excitation=lambda wc: res(
-            f"excitation/case_{MODEL_CASE[config['figures']['ahead_model']]}.parquet"),
+            f"excitation/case_{study.MODELS[config['figures']['ahead_model']].case}.parquet"),
         model=res(f"ident/model_{config['figures']['ahead_model']}.parquet"),
     output:
         png=report(res("figures/ident_ahead_prediction.png"), caption="../report/ahead.rst",
@@ -126,6 +129,8 @@ rule figure_ahead_prediction:
         points=canonical(config["figures"]["ahead_points"]),
     log:
         res("logs/figures/ident_ahead_prediction.log"),
+    benchmark:
+        res("benchmarks/figures/ident_ahead_prediction.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -143,6 +148,8 @@ rule figure_validation:
         structure=canonical(config["ident"]["structure"]),
     log:
         res("logs/figures/model_validation_{cycle}.log"),
+    benchmark:
+        res("benchmarks/figures/model_validation_{cycle}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:

@@ -3,7 +3,7 @@
 
 rule steady_state:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
     output:
         res("plant/steady_state.parquet"),
     params:
@@ -16,6 +16,8 @@ rule steady_state:
         runtime=20,
     log:
         res("logs/plant/steady_state.log"),
+    benchmark:
+        res("benchmarks/plant/steady_state.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -24,7 +26,7 @@ rule steady_state:
 
 rule turbine_efficiency_comparison:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
     output:
         res("plant/turbine_efficiency_comparison.parquet"),
     params:
@@ -37,6 +39,8 @@ rule turbine_efficiency_comparison:
         runtime=10,
     log:
         res("logs/plant/turbine_efficiency_comparison.log"),
+    benchmark:
+        res("benchmarks/plant/turbine_efficiency_comparison.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -52,13 +56,14 @@ rule cycle:
     params:
         cycle=lambda wc: canonical(config["cycles"][wc.cycle]),
         options=canonical(config["cycle_options"]),
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
+        **plant_params(),
     resources:
         mem_mb=1000,
         runtime=10,
     log:
         res("logs/cycles/{cycle}.log"),
+    benchmark:
+        res("benchmarks/cycles/{cycle}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -67,19 +72,20 @@ rule cycle:
 
 rule step_comparison:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         steady_state=res("plant/steady_state.parquet"),
     output:
         res("plant/step_thermal_comparison.parquet"),
     params:
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
+        **plant_params(),
         step=canonical(config["step_comparison"]),
     resources:
         mem_mb=1000,
         runtime=10,
     log:
         res("logs/plant/step_comparison.log"),
+    benchmark:
+        res("benchmarks/plant/step_comparison.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -97,6 +103,8 @@ rule figure_step_comparison:
         step=canonical(config["step_comparison"]),
     log:
         res("logs/figures/step_thermal_comparison.log"),
+    benchmark:
+        res("benchmarks/figures/step_thermal_comparison.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -112,6 +120,8 @@ rule figure_setpoint_maps:
         pdf=res("figures/setpoint_maps.pdf"),
     log:
         res("logs/figures/setpoint_maps.log"),
+    benchmark:
+        res("benchmarks/figures/setpoint_maps.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -129,6 +139,8 @@ rule figure_plant_smoothing:
         engine=canonical(config["engine"]),
     log:
         res("logs/figures/plant_smoothing.log"),
+    benchmark:
+        res("benchmarks/figures/plant_smoothing.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:

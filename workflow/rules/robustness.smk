@@ -2,6 +2,8 @@
 
 ROBUST = config["robustness"]
 SAMPLES = list(range(ROBUST["n_samples"]))
+# the rules whose {cycle} runs over the Monte Carlo's cycles (robustness.cycles)
+ROBUSTNESS_CYCLE_RULES = ("robustness_sample", "robustness_table", "figure_robustness")
 
 
 wildcard_constraints:
@@ -11,14 +13,13 @@ wildcard_constraints:
 rule robustness_sample:
     input:
         unpack(all_controller_inputs),
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         trajectory=res("cycles/{cycle}.parquet"),
     output:
         res("robustness/{cycle}/sample_{sample}.parquet"),
     params:
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
-        mpc=canonical(config["mpc"]),
+        **plant_params(),
+        mpc=mpc_params(),
         robustness=canonical(ROBUST),
         controllers=canonical(ROBUSTNESS_CONTROLLERS),
         window_s=lambda wc: canonical(ROBUST.get("window_s", config["closed_loop"]["window_s"])),
@@ -27,6 +28,8 @@ rule robustness_sample:
         runtime=30,
     log:
         res("logs/robustness/{cycle}/sample_{sample}.log"),
+    benchmark:
+        res("benchmarks/robustness/{cycle}/sample_{sample}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -42,6 +45,8 @@ rule robustness_table:
         samples=res("robustness/{cycle}/samples.parquet"),
     log:
         res("logs/tables/robustness_{cycle}.log"),
+    benchmark:
+        res("benchmarks/tables/robustness_{cycle}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -57,6 +62,8 @@ rule figure_robustness:
         pdf=res("figures/robustness_{cycle}.pdf"),
     log:
         res("logs/figures/robustness_{cycle}.log"),
+    benchmark:
+        res("benchmarks/figures/robustness_{cycle}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -65,7 +72,7 @@ rule figure_robustness:
 
 rule figure_solve_times:
     input:
-        expand(res("closed_loop/{{cycle}}/{controller}.parquet"), controller=CONTROLLERS),
+        **controller_runs("closed_loop/{cycle}/{controller}.parquet"),
     output:
         png=report(res("figures/solve_times_{cycle}.png"), caption="../report/closed_loop.rst",
                    category="Closed loop", subcategory="{cycle}"),
@@ -74,6 +81,8 @@ rule figure_solve_times:
         dt_s=canonical(config["numerics"]["dt_control_s"]),
     log:
         res("logs/figures/solve_times_{cycle}.log"),
+    benchmark:
+        res("benchmarks/figures/solve_times_{cycle}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:

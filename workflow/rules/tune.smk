@@ -1,11 +1,5 @@
 # Calibration stage (the study's Section IV): regions, per-(model, region) automatic tuning.
 
-REGION_IDS = [1, 2, 3, 4, 5, 6]
-
-
-wildcard_constraints:
-    region="[1-6]",
-
 
 rule regions:
     input:
@@ -16,6 +10,8 @@ rule regions:
         regions=canonical(config["tuning"]["regions"]),
     log:
         res("logs/tuning/regions.log"),
+    benchmark:
+        res("benchmarks/tuning/regions.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -24,7 +20,7 @@ rule regions:
 
 rule tune_pair:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         steady_state=res("plant/steady_state.parquet"),
         regions=res("tuning/regions.parquet"),
         lpv=res("lpv/model_{model}.parquet"),
@@ -35,15 +31,16 @@ rule tune_pair:
     params:
         family=lambda wc: f"mpc_{wc.model}",
         evaluation_window_s=canonical(config["closed_loop"]["window_s"]),
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
-        mpc=canonical(config["mpc"]),
+        **plant_params(),
+        mpc=mpc_params(),
         tuning=tuning_params("mpc"),
     resources:
         mem_mb=1500,
         runtime=30,
     log:
         res("logs/tuning/{model}_{region}.log"),
+    benchmark:
+        res("benchmarks/tuning/{model}_{region}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -52,13 +49,15 @@ rule tune_pair:
 
 rule tuning_weights:
     input:
-        expand(res("tuning/pairs/{model}_{region}.parquet"), model=MODELS, region=REGION_IDS),
+        expand(res("tuning/pairs/{model}_{region}.parquet"), model=MODELS, region=REGIONS),
     output:
         table=res("tuning/weights.parquet"),
         csv=report(res("tables/tuning_weights.csv"), caption="../report/tuning.rst",
                    category="Calibration"),
     log:
         res("logs/tuning/weights.log"),
+    benchmark:
+        res("benchmarks/tuning/weights.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -67,7 +66,7 @@ rule tuning_weights:
 
 rule tune_pi:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         steady_state=res("plant/steady_state.parquet"),
         regions=res("tuning/regions.parquet"),
         cycle=res(f"cycles/{config['tuning']['cycle']['cycle']}.parquet"),
@@ -77,8 +76,7 @@ rule tune_pi:
     params:
         family="pi",
         evaluation_window_s=canonical(config["closed_loop"]["window_s"]),
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
+        **plant_params(),
         mpc=canonical({k: config["mpc"][k] for k in ("u_min", "u_max", "x_min", "x_max")}),
         tuning=tuning_params("pi"),
     resources:
@@ -86,6 +84,8 @@ rule tune_pi:
         runtime=20,
     log:
         res("logs/tuning/pi_{region}.log"),
+    benchmark:
+        res("benchmarks/tuning/pi_{region}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -94,13 +94,15 @@ rule tune_pi:
 
 rule pi_gains:
     input:
-        expand(res("tuning/pi/{region}.parquet"), region=REGION_IDS),
+        expand(res("tuning/pi/{region}.parquet"), region=REGIONS),
     output:
         table=res("tuning/pi_gains.parquet"),
         csv=report(res("tables/tuning_pi_gains.csv"), caption="../report/tuning.rst",
                    category="Calibration"),
     log:
         res("logs/tuning/pi_gains.log"),
+    benchmark:
+        res("benchmarks/tuning/pi_gains.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -116,6 +118,8 @@ rule figure_regions:
         pdf=res("figures/tuning_regions.pdf"),
     log:
         res("logs/figures/tuning_regions.log"),
+    benchmark:
+        res("benchmarks/figures/tuning_regions.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -124,7 +128,7 @@ rule figure_regions:
 
 rule figure_tuning_example:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         steady_state=res("plant/steady_state.parquet"),
         regions=res("tuning/regions.parquet"),
         weights=res("tuning/weights.parquet"),
@@ -134,12 +138,13 @@ rule figure_tuning_example:
                    category="Calibration"),
         pdf=res("figures/tuning_example.pdf"),
     params:
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
-        mpc=canonical(config["mpc"]),
+        **plant_params(),
+        mpc=mpc_params(),
         tuning=canonical(config["tuning"]),
     log:
         res("logs/figures/tuning_example.log"),
+    benchmark:
+        res("benchmarks/figures/tuning_example.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -151,22 +156,23 @@ rule figure_tuning_example:
 # the tuning) and for the tip-in/out; not an input of any controller.
 rule response_limits:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         steady_state=res("plant/steady_state.parquet"),
         regions=res("tuning/regions.parquet"),
     output:
         table=res("tuning/limits/{region}.parquet"),
         series=res("tuning/limits/{region}_series.parquet"),
     params:
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
-        mpc=canonical({"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]}),
+        **plant_params(),
+        mpc=input_bounds(),
         tuning=limits_params(),
     resources:
         mem_mb=1000,
         runtime=20,
     log:
         res("logs/tuning/limits_{region}.log"),
+    benchmark:
+        res("benchmarks/tuning/limits_{region}.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -175,15 +181,14 @@ rule response_limits:
 
 rule response_limits_tip:
     input:
-        parameters=config["engine"]["parameters_file"],
+        **PLANT_INPUT,
         steady_state=res("plant/steady_state.parquet"),
     output:
         table=res("tuning/limits/tip.parquet"),
         series=res("tuning/limits/tip_series.parquet"),
     params:
-        engine=canonical(config["engine"]),
-        numerics=canonical(config["numerics"]),
-        mpc=canonical({"u_min": config["mpc"]["u_min"], "u_max": config["mpc"]["u_max"]}),
+        **plant_params(),
+        mpc=input_bounds(),
         tuning=limits_params(),
         tip=canonical(config["closed_loop"]["tip_in_out"]),
     resources:
@@ -191,6 +196,8 @@ rule response_limits_tip:
         runtime=20,
     log:
         res("logs/tuning/limits_tip.log"),
+    benchmark:
+        res("benchmarks/tuning/limits_tip.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -199,13 +206,15 @@ rule response_limits_tip:
 
 rule response_limits_table:
     input:
-        expand(res("tuning/limits/{region}.parquet"), region=REGION_IDS + ["tip"]),
+        expand(res("tuning/limits/{region}.parquet"), region=REGIONS + ["tip"]),
     output:
         table=res("tuning/response_limits.parquet"),
         csv=report(res("tables/response_limits.csv"), caption="../report/response_limits.rst",
                    category="Calibration"),
     log:
         res("logs/tuning/response_limits.log"),
+    benchmark:
+        res("benchmarks/tuning/response_limits.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:
@@ -215,13 +224,15 @@ rule response_limits_table:
 rule figure_response_limits:
     input:
         table=res("tuning/response_limits.parquet"),
-        series=expand(res("tuning/limits/{region}_series.parquet"), region=REGION_IDS + ["tip"]),
+        series=expand(res("tuning/limits/{region}_series.parquet"), region=REGIONS + ["tip"]),
     output:
         png=report(res("figures/response_limits.png"), caption="../report/response_limits.rst",
                    category="Calibration"),
         pdf=res("figures/response_limits.pdf"),
     log:
         res("logs/figures/response_limits.log"),
+    benchmark:
+        res("benchmarks/figures/response_limits.tsv"),
     conda:
         "../envs/airpath.yaml"
     script:

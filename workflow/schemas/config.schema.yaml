@@ -213,10 +213,9 @@ properties:
   mpc:
     type: object
     additionalProperties: false
-    required: [horizon, dt_s, x_min, x_max, u_min, u_max, slack_weight]
+    required: [horizon, x_min, x_max, u_min, u_max, slack_weight]
     properties:
       horizon: {type: integer, minimum: 2, maximum: 500}
-      dt_s: {type: number, exclusiveMinimum: 0, maximum: 0.1}
       x_min: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
       x_max: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
       u_min: {type: array, items: {type: number, minimum: 0, maximum: 100}, minItems: 2, maxItems: 2}

@@ -3,7 +3,7 @@
 import numba
 
 from airpath.closed_loop import run_closed_loop, tracking_errors
-from airpath.control.factory import controller_from_files
+from airpath.control.factory import controller_from_tables
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
@@ -16,9 +16,11 @@ def main(log, smk):
     params = params_from_config(smk.params.engine)
     traj = cycle_window(read_parquet(smk.input.trajectory), smk.params.window_s)
     inp = smk.input
-    controller = controller_from_files(
-        name, mpc=smk.params.mpc, dt_s=smk.params.numerics["dt_control_s"],
-        **{k: inp[k] for k in ("regions", "lpv", "weights", "pi_gains") if k in inp.keys()})
+    tables = {k: read_parquet(inp[k]) for k in ("regions", "lpv", "weights", "pi_gains")
+              if k in inp.keys()}
+    controller = controller_from_tables(name, mpc=smk.params.mpc,
+                                        dt_s=smk.params.numerics["dt_control_s"],
+                                        source=inp.get("lpv", "lpv"), **tables)
     num = smk.params.numerics
     log.info("%s over %s: %d steps (%.0f s)", name, smk.wildcards.cycle, len(traj),
              len(traj) * num["dt_control_s"])

@@ -1,14 +1,13 @@
 """Rule figure_closed_loop."""
 
-from pathlib import Path
-
 from airpath.io import read_parquet
 from airpath.logs import run_logged
 from airpath.report.closed_loop_figures import closed_loop_figure
 
 
 def main(log, smk):
-    runs = {Path(p).stem: read_parquet(p, ["t_s", "p_im_bar", "x_egr"]) for p in smk.input}
+    runs = {name: read_parquet(smk.input[name], ["t_s", "p_im_bar", "x_egr"])
+            for name in smk.input.keys()}
     closed_loop_figure(runs, smk.wildcards.cycle, smk.output[0])
 
 

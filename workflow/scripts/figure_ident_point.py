@@ -7,7 +7,7 @@ from airpath.report.ident_figures import ident_point_figure
 
 def main(log, smk):
     pt = smk.params.point
-    models = {p.split("model_")[-1][0]: read_parquet(p) for p in smk.input.models}
+    models = {m: read_parquet(smk.input[f"model_{m}"]) for m in ("A", "C")}
     ident_point_figure({"A": read_parquet(smk.input.case_I), "C": read_parquet(smk.input.case_II)},
                        models, pt["speed_rpm"], pt["fuel_mm3"], smk.output[0],
                        smk.params.structure)

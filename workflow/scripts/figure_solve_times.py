@@ -1,15 +1,14 @@
 """Rule figure_solve_times: real-time evidence of the MPCs over a cycle."""
 
-from pathlib import Path
-
 from airpath.io import read_parquet
 from airpath.logs import run_logged
 from airpath.report.closed_loop_figures import solve_time_figure
+from airpath.study import controller_spec
 
 
 def main(log, smk):
-    runs = {Path(p).stem: read_parquet(p, ["solve_time_ms", "iterations"]) for p in smk.input
-            if Path(p).stem.startswith("mpc_")}
+    runs = {name: read_parquet(smk.input[name], ["solve_time_ms", "iterations"])
+            for name in smk.input.keys() if controller_spec(name).family == "mpc"}
     solve_time_figure(runs, smk.wildcards.cycle, smk.params.dt_s * 1e3, smk.output[0])
 
 

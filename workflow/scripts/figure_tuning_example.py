@@ -11,8 +11,8 @@ from airpath.logs import run_logged
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.report.tuning_figures import tuning_example_figure
+from airpath.study import REGION_LABELS
 from airpath.tuning import OperatingPoint
-from airpath.tuning.regions import REGION_LABELS
 
 
 def main(log, smk):

@@ -6,12 +6,14 @@ from airpath.report.html import build_report, write_text_atomic
 
 
 def main(log, smk):
-    config = smk.params.config
+    config, inp = smk.params.config, smk.input
     text, findings = build_report(
-        step_comparison=smk.input.step_comparison, validation=list(smk.input.validation),
-        closed_loop=list(smk.input.closed_loop), tip_in_out=smk.input.tip_in_out,
-        results_dir=smk.params.results, config=config,
-        period_ms=1000.0 * float(config["mpc"]["dt_s"]), exclude_logs=[smk.log[0]])
+        step_comparison=inp.step_comparison, tip_in_out=inp.tip_in_out,
+        validation={c: inp[f"validation_{c}"] for c in smk.params.cycles},
+        closed_loop={c: inp[f"closed_loop_{c}"] for c in smk.params.cycles},
+        tables=list(inp.tables), figures=list(inp.figures), benchmarks=list(inp.benchmarks),
+        benchmarks_dir=smk.params.benchmarks, results_dir=smk.params.results, config=config,
+        period_ms=1000.0 * float(config["numerics"]["dt_control_s"]))
     for f in findings:
         log.info("[%s] %s: %s | study %s | this run %s | %s", f.id, f.verdict, f.claim, f.study,
                  f.this_run, f.note)

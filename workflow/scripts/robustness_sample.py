@@ -4,20 +4,20 @@ import numba
 import pandas as pd
 
 from airpath.closed_loop import run_closed_loop, tracking_errors
-from airpath.control.factory import controller_from_files
+from airpath.control.factory import controller_from_tables
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
 from airpath.report.tables import constraint_violations
 from airpath.robustness import RobustnessSpec, perturbed_params, sample_draw, sensors_for
+from airpath.study import MODELS, controller_spec
 
 
 def main(log, smk):
     numba.set_num_threads(1)
     rob = dict(smk.params.robustness)
-    spec = RobustnessSpec(**{k: v for k, v in rob.items()
-                             if k not in ("n_samples", "seed", "window_s", "cycles")})
+    spec = RobustnessSpec.from_config(rob)
     sample = int(smk.wildcards.sample)
     draw = sample_draw(spec, rob["seed"], sample)
     log.info("sample %d: %s", sample, draw)
@@ -27,11 +27,14 @@ def main(log, smk):
     num, mpc = smk.params.numerics, smk.params.mpc
     rows = []
     inp = smk.input
+    tables = {k: read_parquet(inp[k]) for k in ("regions", "weights", "pi_gains",
+                                                *(f"lpv_{m}" for m in MODELS)) if k in inp.keys()}
     for name in smk.params.controllers:
-        model = name.removeprefix("mpc_")
-        ctl = controller_from_files(
-            name, mpc=mpc, dt_s=num["dt_control_s"], regions=inp.regions,
-            lpv=inp.get(f"lpv_{model}"), weights=inp.get("weights"), pi_gains=inp.get("pi_gains"))
+        lpv = f"lpv_{controller_spec(name).model}"
+        ctl = controller_from_tables(
+            name, mpc=mpc, dt_s=num["dt_control_s"], regions=tables["regions"],
+            lpv=tables.get(lpv), weights=tables.get("weights"), pi_gains=tables.get("pi_gains"),
+            source=inp.get(lpv, lpv))
         df = run_closed_loop(plant, traj, ctl, num["dt_control_s"], num["substeps"],
                              sensors=sensors_for(spec, draw))
         row = {"sample": sample, "controller": name, **draw}

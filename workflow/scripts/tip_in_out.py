@@ -13,6 +13,7 @@ from airpath.logs import run_logged
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.report.tables import tip_in_out_table, tip_in_out_with_limits
+from airpath.study import MODELS
 
 
 def main(log, smk):
@@ -25,8 +26,8 @@ def main(log, smk):
     dt = num["dt_control_s"]
     desired = desired_responses(smk.params.desired, dt)
     runs, metrics = [], {}
-    for path in smk.input.lpv:
-        model = path.split("model_")[-1][0]
+    for model in MODELS:
+        path = smk.input[f"lpv_{model}"]
         lpv = LPVModel.from_table(read_parquet(path), source=path, structure=cfg.structure)
         for direction, (f0, f1) in (("tip_in", (tip["fuel_low_mm3"], tip["fuel_high_mm3"])),
                                     ("tip_out", (tip["fuel_high_mm3"], tip["fuel_low_mm3"]))):

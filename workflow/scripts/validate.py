@@ -17,7 +17,8 @@ def main(log, smk):
     structures = [record] + [s for s in STRUCTURE_NAMES if s != record]
     traj = cycle_window(read_parquet(smk.input.trajectory), val["window_s"])
     models = {}
-    for model, path in zip(smk.params.models, smk.input.lpv, strict=True):
+    for model in smk.params.models:
+        path = smk.input[f"lpv_{model}"]
         table = read_parquet(path)
         for st in structures:
             models[(model, st)] = LPVModel.from_table(table, name=model, source=path, structure=st)

@@ -12,9 +12,8 @@ from airpath.control.mpc_controller import RegionScheduledMPC, weights_by_region
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
+from airpath.study import controller_spec
 from airpath.tuning.regions import RegionTable
-
-CONTROLLERS = ("mpc_A", "mpc_B", "mpc_C", "mpc_C_fuel_off", "ff_only", "pi")
 
 
 def region_table(regions: pd.DataFrame) -> RegionTable:
@@ -29,49 +28,45 @@ def build_controller(name: str, *, lpv: LPVModel | None = None, weights: pd.Data
                      regions: RegionTable | None = None, mpc_cfg: MPCConfig | None = None,
                      pi_gains: pd.DataFrame | None = None, dt_s: float = 0.02,
                      u_min=(0.0, 0.0), u_max=(100.0, 100.0)) -> Controller:
-    """'ff_only', 'mpc_A' / 'mpc_B' / 'mpc_C' (needs lpv, weights, regions, mpc_cfg) or 'pi'
-    (needs pi_gains, regions; dt_s and the input bounds u_min, u_max [%])."""
-    if name == "ff_only":
+    """A controller of ``airpath.study.CONTROLLERS``: feed-forward only; an MPC (needs lpv,
+    weights, regions, mpc_cfg); or the PI (needs pi_gains, regions; dt_s and the input bounds
+    u_min, u_max [%])."""
+    spec = controller_spec(name)
+    if spec.family == "ff":
         return FeedForwardOnly()
-    if name.startswith("mpc_"):
+    if spec.family == "mpc":
         if lpv is None or weights is None or regions is None or mpc_cfg is None:
             raise InputError(name, "inputs", "an LPV model, tuned weights, regions, MPC config")
-        if name not in CONTROLLERS:
-            raise InputError("closed loop", "controller", f"one of {CONTROLLERS}", name)
-        if name.endswith("_fuel_off"):   # Model C without its measured fuel term
+        if not spec.fuel_disturbance:   # Model C without its measured fuel term
             mpc_cfg = replace(mpc_cfg, fuel_disturbance=False)
-        return RegionScheduledMPC(name, lpv, mpc_cfg, weights_by_region(weights, name[4]),
+        return RegionScheduledMPC(name, lpv, mpc_cfg, weights_by_region(weights, spec.model),
                                   regions)
-    if name == "pi":
-        from airpath.control.pi import GainScheduledPI
+    from airpath.control.pi import GainScheduledPI
 
-        if pi_gains is None or regions is None:
-            raise InputError(name, "inputs", "tuned PI gains and regions")
-        return GainScheduledPI.from_table(pi_gains, regions, dt_s=dt_s, u_min=u_min,
-                                          u_max=u_max)
-    raise InputError("closed loop", "controller", f"one of {CONTROLLERS}", name)
+    if pi_gains is None or regions is None:
+        raise InputError(name, "inputs", "tuned PI gains and regions")
+    return GainScheduledPI.from_table(pi_gains, regions, dt_s=dt_s, u_min=u_min, u_max=u_max)
 
 
-def controller_from_files(name: str, *, mpc: dict, dt_s: float, regions: str | None = None,
-                          lpv: str | None = None, weights: str | None = None,
-                          pi_gains: str | None = None) -> Controller:
-    """``build_controller`` from artefact paths (None where the controller needs none) and the
-    ``mpc`` config section (for the PI only its input bounds u_min, u_max are read)."""
-    from airpath.io import read_parquet
-
+def controller_from_tables(name: str, *, mpc: dict, dt_s: float,
+                           regions: pd.DataFrame | None = None, lpv: pd.DataFrame | None = None,
+                           weights: pd.DataFrame | None = None,
+                           pi_gains: pd.DataFrame | None = None, source: str = "lpv") -> Controller:
+    """``build_controller`` from the artefacts' tables as read (None where the controller needs
+    none) and the ``mpc`` config section (for the PI only its input bounds u_min, u_max are
+    read); source names the LPV table in error messages."""
+    family = controller_spec(name).family
     kw = {}
     if regions is not None:
-        kw["regions"] = region_table(read_parquet(regions))
-    if name.startswith("mpc_"):
+        kw["regions"] = region_table(regions)
+    if family == "mpc":
         if lpv is None or weights is None:
             raise InputError(name, "inputs", "the LPV table and the tuned weights")
         cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
-        kw.update(lpv=LPVModel.from_table(read_parquet(lpv), source=lpv,
-                                            structure=cfg.structure),
-                  weights=read_parquet(weights), mpc_cfg=cfg)
-    elif name == "pi":
+        kw.update(lpv=LPVModel.from_table(lpv, source=source, structure=cfg.structure),
+                  weights=weights, mpc_cfg=cfg)
+    elif family == "pi":
         if pi_gains is None:
             raise InputError(name, "inputs", "the tuned PI gains")
-        kw.update(pi_gains=read_parquet(pi_gains), u_min=mpc["u_min"], u_max=mpc["u_max"],
-                  dt_s=dt_s)
+        kw.update(pi_gains=pi_gains, u_min=mpc["u_min"], u_max=mpc["u_max"], dt_s=dt_s)
     return build_controller(name, **kw)

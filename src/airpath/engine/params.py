@@ -2,7 +2,7 @@
 
 The published set (13 L, 6 cylinders; Wahlstrom & Eriksson, Proc. IMechE D 225(7), 2011) is read
 from its CSV, rescaled to a smaller engine by a volume scale k_v and a flow scale k_f (see
-``rescale``), and extended with the wall-temperature model of Case I / Case II. Every value is
+``build_params``), and extended with the wall-temperature model of Case I / Case II. Every value is
 SI (Pa, K, kg/s, m^3, m^2, rad/s, J). ``EngineParams.to_vector`` gives the flat float array the
 compiled right-hand side reads, in field order.
 """

@@ -25,9 +25,10 @@ from airpath.ident.excitation import random_step_inputs
 from airpath.ident.point import IdentConfig, identify_point
 from airpath.ident.select import PointData, neighbour_prior, select_structure
 from airpath.structure import ModelStructure
+from airpath.study import EXPERIMENT_INPUTS, model_spec
 
-EXPERIMENTS = {"egr_vgt": 2, "egr_vgt_fuel": 3}
-MODELS = {"A": ("I", "egr_vgt"), "B": ("II", "egr_vgt"), "C": ("II", "egr_vgt_fuel")}
+# inputs excited per experiment (its seed offset follows this order)
+EXPERIMENTS = {name: len(inputs) for name, inputs in EXPERIMENT_INPUTS.items()}
 INPUT_COLUMNS = ("u_egr_pct", "u_vgt_pct", "fuel_mm3")
 STATE_COLUMNS = ("p_im_bar", "x_egr")
 
@@ -134,9 +135,7 @@ def identify_grid(data: pd.DataFrame, steady: pd.DataFrame, model: str, config: 
     (``identify_point``'s ridge). Returns one row per point and structure (first order first;
     see airpath.ident.point.point_row_columns; coefficient columns of the other structure
     are NaN)."""
-    if model not in MODELS:
-        raise InputError("ident", "model", f"one of {list(MODELS)}", model)
-    _, experiment = MODELS[model]
+    experiment = model_spec(model).experiment
     m = EXPERIMENTS[experiment]
     sub = data[data["experiment"] == experiment]
     if sub.empty:

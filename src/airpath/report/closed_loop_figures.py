@@ -5,11 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from airpath.report.style import COLORS, figure, save
-
-LABELS = {"mpc_A": "MPC-A", "mpc_B": "MPC-B", "mpc_C": "MPC-C",
-          "mpc_C_fuel_off": "MPC-C (no fuel term)", "ff_only": "FF only",
-          "pi": "PI (production-style)"}
+from airpath.report.style import figure, save
+from airpath.study import COLORS, LABELS
 
 
 def hardest_window(df: pd.DataFrame, width_s: float = 20.0) -> tuple[float, float]:

@@ -29,7 +29,6 @@ from airpath.report.findings import STEP_COLUMNS, Finding, study_findings
 PACKAGES = ("airpath", "snakemake", "numpy", "scipy", "pandas", "pyarrow", "osqp", "sysidentpy",
             "matplotlib", "numba")
 
-DONE_RE = re.compile(r"\b(\S+) done in ([0-9]+(?:\.[0-9]*)?(?:[eE][-+]?[0-9]+)?) s\s*$")
 
 # Captions of the known artefacts (regex on the file stem -> caption; {0} = the cycle).
 TABLE_CAPTIONS = (
@@ -92,30 +91,24 @@ font-size:.8em}.caption{font-weight:600;margin-bottom:.2em}.small{font-size:.85e
 # ---------------------------------------------------------------------------------------------
 
 
-def parse_run_times(logs_dir: str | os.PathLike, exclude: Iterable[str | os.PathLike] = ()
-                    ) -> pd.DataFrame:
-    """Run times per stage from the ``"<name> done in X s"`` lines of every ``*.log`` below
-    ``logs_dir``; the stage is the first folder under ``logs_dir`` (a log directly in it is its
-    own stage). Columns: stage, logs (files), finished (files with a done line), seconds (sum of
-    all done lines); a last row 'total'. ``exclude``: log files to skip (the report's own)."""
-    logs_dir = Path(logs_dir)
-    skip = {Path(p).resolve() for p in exclude}
+def run_times(benchmarks: Iterable[str | os.PathLike], root: str | os.PathLike) -> pd.DataFrame:
+    """Run times per stage from Snakemake's benchmark files (one per job, tab-separated, columns
+    ``s`` wall time and ``cpu_time`` [s]); the stage is the first folder under ``root`` (a file
+    directly in it is its own stage). Columns: stage, jobs, wall_s, cpu_s (sums over the stage's
+    jobs); a last row 'total'."""
+    root = Path(root)
     rows: dict[str, dict] = {}
-    for path in sorted(logs_dir.rglob("*.log")) if logs_dir.is_dir() else []:
-        if path.resolve() in skip:
-            continue
-        rel = path.relative_to(logs_dir)
+    for path in sorted(Path(p) for p in benchmarks):
+        rel = path.relative_to(root)
         stage = rel.parts[0] if len(rel.parts) > 1 else rel.stem
-        row = rows.setdefault(stage, {"stage": stage, "logs": 0, "finished": 0, "seconds": 0.0})
-        row["logs"] += 1
-        times = [float(m.group(2)) for line in path.read_text(errors="replace").splitlines()
-                 if (m := DONE_RE.search(line))]
-        if times:
-            row["finished"] += 1
-            row["seconds"] += sum(times)
-    table = pd.DataFrame(list(rows.values()), columns=["stage", "logs", "finished", "seconds"])
-    total = {"stage": "total", "logs": int(table.logs.sum()),
-             "finished": int(table.finished.sum()), "seconds": float(table.seconds.sum())}
+        row = rows.setdefault(stage, {"stage": stage, "jobs": 0, "wall_s": 0.0, "cpu_s": 0.0})
+        bench = pd.read_csv(path, sep="\t")
+        row["jobs"] += 1
+        row["wall_s"] += float(bench["s"].sum())
+        row["cpu_s"] += float(pd.to_numeric(bench["cpu_time"], errors="coerce").fillna(0).sum())
+    table = pd.DataFrame(list(rows.values()), columns=["stage", "jobs", "wall_s", "cpu_s"])
+    total = {"stage": "total", "jobs": int(table.jobs.sum()), "wall_s": float(table.wall_s.sum()),
+             "cpu_s": float(table.cpu_s.sum())}
     return pd.concat([table, pd.DataFrame([total])], ignore_index=True)
 
 
@@ -149,16 +142,9 @@ def figure_caption(stem: str) -> str:
     return _caption(stem, FIGURE_CAPTIONS)
 
 
-def collect_tables(tables_dir: str | os.PathLike) -> dict[str, pd.DataFrame]:
-    """Every ``*.csv`` in ``tables_dir`` (sorted by name), keyed by file stem."""
-    d = Path(tables_dir)
-    return {p.stem: pd.read_csv(p) for p in sorted(d.glob("*.csv"))} if d.is_dir() else {}
-
-
-def collect_figures(figures_dir: str | os.PathLike) -> dict[str, Path]:
-    """Every ``*.png`` in ``figures_dir`` (sorted by name), keyed by file stem."""
-    d = Path(figures_dir)
-    return {p.stem: p for p in sorted(d.glob("*.png"))} if d.is_dir() else {}
+def by_stem(paths: Iterable[str | os.PathLike]) -> dict[str, Path]:
+    """The declared artefacts keyed by file stem, sorted by it (the report's order)."""
+    return {Path(p).stem: Path(p) for p in sorted(paths, key=lambda p: Path(p).stem)}
 
 
 def read_optional_csv(path: str | os.PathLike | None) -> pd.DataFrame | None:
@@ -166,9 +152,9 @@ def read_optional_csv(path: str | os.PathLike | None) -> pd.DataFrame | None:
     return pd.read_csv(path) if path is not None and Path(path).exists() else None
 
 
-def cycle_tables(paths: Iterable[str | os.PathLike], prefix: str) -> dict[str, pd.DataFrame | None]:
-    """{cycle: table or None} from paths named ``<prefix><cycle>.csv``."""
-    return {Path(p).stem.removeprefix(prefix): read_optional_csv(p) for p in paths}
+def cycle_tables(paths: Mapping[str, str | os.PathLike]) -> dict[str, pd.DataFrame | None]:
+    """{cycle: table or None} from {cycle: path}."""
+    return {cycle: read_optional_csv(p) for cycle, p in paths.items()}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -322,9 +308,9 @@ def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame
         "<h2 id=versions>Package versions</h2>",
         html_table(pd.DataFrame({"package": list(versions), "version": list(versions.values())})),
         "<h2 id=run-times>Run times</h2>",
-        "<p class=small>Sum of the <code>done in X s</code> lines of each stage's job logs "
-        "(logs/&lt;stage&gt;/). Jobs run in parallel, so the wall time of the run is shorter "
-        "than the total.</p>",
+        "<p class=small>Sums of the wall and CPU times of each stage's jobs, from Snakemake's "
+        "benchmark files (benchmarks/&lt;stage&gt;/). Jobs run in parallel, so the wall time of "
+        "the run is shorter than the total.</p>",
         html_table(run_times),
         "</body></html>",
     ]
@@ -332,29 +318,27 @@ def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame
 
 
 def build_report(*, step_comparison: str | os.PathLike | None,
-                 validation: Iterable[str | os.PathLike],
-                 closed_loop: Iterable[str | os.PathLike],
-                 tip_in_out: str | os.PathLike | None, results_dir: str | os.PathLike,
-                 config: Mapping, period_ms: float, exclude_logs: Iterable = ()
-                 ) -> tuple[str, list[Finding]]:
+                 validation: Mapping[str, str | os.PathLike],
+                 closed_loop: Mapping[str, str | os.PathLike],
+                 tip_in_out: str | os.PathLike | None, tables: Iterable[str | os.PathLike],
+                 figures: Iterable[str | os.PathLike], benchmarks: Iterable[str | os.PathLike],
+                 benchmarks_dir: str | os.PathLike, results_dir: str | os.PathLike,
+                 config: Mapping, period_ms: float) -> tuple[str, list[Finding]]:
     """Read the artefacts, compute the findings and render the report.
 
-    ``validation`` / ``closed_loop``: paths ``model_validation_<cycle>.csv`` /
-    ``closed_loop_<cycle>.csv`` (missing files give "not tested"); the tables and figures
-    sections show every CSV in ``<results_dir>/tables`` and PNG in ``<results_dir>/figures``;
-    run times come from ``<results_dir>/logs``. Returns (html, findings).
+    ``validation`` / ``closed_loop``: {cycle: path of model_validation_<cycle>.csv /
+    closed_loop_<cycle>.csv} (missing files give "not tested"); the tables and figures sections
+    show the declared CSV ``tables`` and PNG ``figures``; run times come from the jobs'
+    ``benchmarks`` files below ``benchmarks_dir``. Returns (html, findings).
     """
-    results_dir = Path(results_dir)
     step = None
     if step_comparison is not None and Path(step_comparison).exists():
         step = read_parquet(step_comparison, STEP_COLUMNS)
-    findings = study_findings(step, cycle_tables(validation, "model_validation_"),
-                              read_optional_csv(tip_in_out),
-                              cycle_tables(closed_loop, "closed_loop_"), period_ms=period_ms)
-    text = render_report(findings, collect_tables(results_dir / "tables"),
-                         collect_figures(results_dir / "figures"), config, package_versions(),
-                         parse_run_times(results_dir / "logs", exclude_logs),
-                         results_dir=str(results_dir))
+    findings = study_findings(step, cycle_tables(validation), read_optional_csv(tip_in_out),
+                              cycle_tables(closed_loop), period_ms=period_ms)
+    table_frames = {stem: pd.read_csv(p) for stem, p in by_stem(tables).items()}
+    text = render_report(findings, table_frames, by_stem(figures), config, package_versions(),
+                         run_times(benchmarks, benchmarks_dir), results_dir=str(results_dir))
     return text, findings
 
 

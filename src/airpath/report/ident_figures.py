@@ -6,12 +6,13 @@ import numpy as np
 import pandas as pd
 
 from airpath.errors import InputError
-from airpath.ident.experiments import INPUT_COLUMNS, MODELS, STATE_COLUMNS
+from airpath.ident.experiments import INPUT_COLUMNS, STATE_COLUMNS
 from airpath.ident.metrics import H_STEPS
 from airpath.ident.simulate import free_run, rate_predict
 from airpath.lpv import coefficient_columns, steady_state_columns
 from airpath.report.style import COLORS, figure, save
 from airpath.structure import STRUCTURE_NAMES, ModelStructure
+from airpath.study import MODELS
 
 
 def point_model(rows: pd.DataFrame, speed_rpm: float, fuel_mm3: float, structure: str,
@@ -34,7 +35,7 @@ def point_model(rows: pd.DataFrame, speed_rpm: float, fuel_mm3: float, structure
 
 
 def _validation_split(data: pd.DataFrame, name: str, speed_rpm: float, fuel_mm3: float):
-    _, experiment = MODELS[name]
+    experiment = MODELS[name].experiment
     m = 3 if experiment == "egr_vgt_fuel" else 2
     d = data
     return d[(d.experiment == experiment) & (d.split == "val") & (d.speed_rpm == speed_rpm)
@@ -56,7 +57,7 @@ def ident_point_figure(data: dict[str, pd.DataFrame], rows: dict[str, pd.DataFra
         h = st.history
         pred = x_ss + free_run(A, B, x[:h] - x_ss, st.lagged_inputs(u - u_ss))
         t = pt.t_s.to_numpy()
-        case = MODELS[name][0]
+        case = MODELS[name].case
         for i, (label, scale) in enumerate((("$p_{im}$ [bar]", 1.0), ("$x_{egr}$ [%]", 100.0))):
             ax[i, j].plot(t, x[:, i] * scale, color=COLORS["plant"], label=f"plant, Case {case}")
             ax[i, j].plot(t, pred[:, i] * scale, color=COLORS[name], ls="--",

@@ -9,13 +9,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from airpath.study import COLORS  # noqa: E402,F401  (the figures' colours, one place)
+
 DPI = 300
-COLORS = {
-    "plant": "black", "case_I": "tab:blue", "case_II": "tab:red", "A": "tab:blue",
-    "B": "tab:orange", "C": "tab:green", "mpc_A": "tab:blue", "mpc_B": "tab:orange",
-    "mpc_C": "tab:green", "mpc_C_fuel_off": "tab:cyan", "ff_only": "tab:gray",
-    "pi": "tab:purple", "target": "black", "desired": "tab:olive",
-}
 
 RC = {
     "figure.dpi": 100, "savefig.dpi": DPI, "font.size": 9, "axes.titlesize": 9,

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from airpath.report.style import COLORS, figure, save
-from airpath.tuning.regions import REGION_LABELS, REGION_NAMES
+from airpath.study import REGION_LABELS, REGION_NAMES
 
 
 def regions_figure(table: pd.DataFrame, png_path) -> None:

@@ -11,9 +11,6 @@ from airpath.tuning.metrics import (
     step_metrics_from_table,
 )
 from airpath.tuning.regions import (
-    REGION_LABELS,
-    REGION_NAMES,
-    REGIONS,
     OperatingPoint,
     RegionTable,
     RegionThresholds,
@@ -45,9 +42,6 @@ __all__ = [
     "OUTPUTS",
     "OUTPUT_COLUMNS",
     "PARAMETER_NAMES",
-    "REGIONS",
-    "REGION_LABELS",
-    "REGION_NAMES",
     "DesiredResponse",
     "Evaluation",
     "ObjectiveBreakdown",

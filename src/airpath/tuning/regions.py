@@ -25,18 +25,7 @@ import numpy as np
 import pandas as pd
 
 from airpath.errors import InputError
-
-REGIONS = (1, 2, 3, 4, 5, 6)
-REGION_NAMES = {
-    1: "low N_e, low w_inj, low x_egr",
-    2: "low N_e, low w_inj, high x_egr",
-    3: "low N_e, high w_inj, low x_egr",
-    4: "high N_e, low w_inj, low x_egr",
-    5: "high N_e, low w_inj, high x_egr",
-    6: "high N_e, high w_inj, low x_egr",
-}
-# Short labels for file names and table columns: speed/fuel/EGR class, L = low, H = high.
-REGION_LABELS = {1: "LLL", 2: "LLH", 3: "LHL", 4: "HLL", 5: "HLH", 6: "HHL"}
+from airpath.study import REGION_LABELS, REGIONS
 
 
 @dataclass(frozen=True)
