@@ -25,10 +25,10 @@ import pandas as pd
 import pytest
 import yaml
 
+from airpath.study import MODELS, REGIONS
+
 ROOT = Path(__file__).resolve().parents[2]
 BASE_CONFIG = ROOT / "config" / "config.yaml"
-MODELS = ("A", "B", "C")
-REGIONS = (1, 2, 3, 4, 5, 6)
 
 
 def merge_config(base: dict, overwrite: dict) -> dict:
@@ -140,6 +140,7 @@ class Study:
         """Every artefact the architecture table names for this config (relative paths)."""
         out = ["plant/steady_state.parquet", "plant/step_thermal_comparison.parquet",
                "plant/turbine_efficiency_comparison.parquet",
+               "plant/turbine_efficiency_curve.parquet",
                "excitation/case_I.parquet", "excitation/case_II.parquet",
                "tuning/regions.parquet", "tuning/weights.parquet",
                "closed_loop/tip_in_out.parquet", "tables/tip_in_out.csv"]

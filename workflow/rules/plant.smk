@@ -28,7 +28,8 @@ rule turbine_efficiency_comparison:
     input:
         **PLANT_INPUT,
     output:
-        res("plant/turbine_efficiency_comparison.parquet"),
+        table=res("plant/turbine_efficiency_comparison.parquet"),
+        curve=res("plant/turbine_efficiency_curve.parquet"),
     params:
         engine=canonical(config["engine"]),
         grid=canonical(config["grid"]),
@@ -130,13 +131,12 @@ rule figure_setpoint_maps:
 
 rule figure_plant_smoothing:
     input:
-        res("plant/turbine_efficiency_comparison.parquet"),
+        table=res("plant/turbine_efficiency_comparison.parquet"),
+        curve=res("plant/turbine_efficiency_curve.parquet"),
     output:
         png=report(res("figures/plant_smoothing.png"), caption="../report/plant_smoothing.rst",
                    category="Plant"),
         pdf=res("figures/plant_smoothing.pdf"),
-    params:
-        engine=canonical(config["engine"]),
     log:
         res("logs/figures/plant_smoothing.log"),
     benchmark:

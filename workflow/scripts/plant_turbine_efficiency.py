@@ -1,12 +1,20 @@
 """Rule turbine_efficiency_comparison: set-point maps and VGT-to-p_im gains of the plant with the
-published and with the smooth turbine efficiency (docs/turbine-efficiency-smoothing.md)."""
+published and with the smooth turbine efficiency, and both c_m curves over the smoothing band
+(docs/turbine-efficiency-smoothing.md)."""
 
 import numba
 import numpy as np
 
 from airpath.engine.maps import SetpointSpec
 from airpath.engine.params import params_from_config
-from airpath.engine.smoothing import GAIN_COLUMN, MODES, band, compare_turbine_efficiency, gain_dips
+from airpath.engine.smoothing import (
+    GAIN_COLUMN,
+    MODES,
+    band,
+    c_m_curves,
+    compare_turbine_efficiency,
+    gain_dips,
+)
 from airpath.io import write_parquet
 from airpath.logs import run_logged
 
@@ -34,7 +42,9 @@ def main(log, smk):
     pub, smooth = (table[table.turbine_efficiency == m].reset_index(drop=True) for m in MODES)
     log.info("smooth - published: p_im up to %.4f bar", float(np.max(np.abs(
         smooth.p_im_bar - pub.p_im_bar))))
-    write_parquet(table, smk.output[0], metadata=meta)
+    write_parquet(table, smk.output.table, metadata=meta)
+    write_parquet(c_m_curves(params), smk.output.curve,
+                  metadata={"band_lo_rad_s": repr(lo), "band_hi_rad_s": repr(hi)})
 
 
 run_logged("turbine_efficiency_comparison", snakemake.log[0], main, snakemake)

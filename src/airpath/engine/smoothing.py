@@ -35,6 +35,15 @@ def c_m_curve(params: EngineParams, w_t_rad_s) -> np.ndarray:
     return np.array([turbine_c_m(float(w), p) for w in np.ravel(w_t_rad_s)])
 
 
+def c_m_curves(params: EngineParams, n: int = 801) -> pd.DataFrame:
+    """c_m [-] of both modes over the smoothing band and half a band either side: columns
+    w_t_rad_s, published, smooth (n rows)."""
+    lo, hi = band(params)
+    w = np.linspace(lo - 0.5 * params.c_m_band, hi + 0.5 * params.c_m_band, n)
+    return pd.DataFrame({"w_t_rad_s": w, "published": c_m_curve(with_mode(params, "published"), w),
+                         "smooth": c_m_curve(with_mode(params, "smooth"), w)})
+
+
 def band(params: EngineParams) -> tuple[float, float]:
     """Turbo speeds [rad/s] outside which the smooth c_m equals the published fit."""
     return params.c_m2 - params.c_m_band, params.w_tlin + params.c_m_band

@@ -1,4 +1,4 @@
-"""The study's six calibration regions over the (speed, fuel) grid (Section IV, Fig. 12).
+"""The study's six calibration regions over the (speed, fuel) grid (Section IV, Fig. 9).
 
 A point is "high" in a variable when value >= threshold, "low" when value < threshold
 (speed [rpm], fuel [mm^3/stroke], x_egr [-], the EGR rate at the point's steady state/target).
