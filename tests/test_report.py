@@ -94,6 +94,16 @@ def verdicts(findings, fid, contains=""):
     return [f.holds for f in findings if f.id == fid and contains in f.claim]
 
 
+def validation_findings(tables, **criteria):
+    """The findings with only validation tables (the others not tested)."""
+    return fd.study_findings(None, tables, None, {}, **criteria)
+
+
+def closed_loop_findings(tables, **criteria):
+    """The findings with only closed-loop tables (the others not tested)."""
+    return fd.study_findings(None, {}, None, tables, **criteria)
+
+
 # ---------------------------------------------------------------------------------------------
 # verdicts follow the numbers
 # ---------------------------------------------------------------------------------------------
@@ -128,8 +138,8 @@ def test_model_validation_verdicts_flip(tmp_path):
 def test_margin_defines_better():
     # 0.5 % lower is within the 1 % margin: not "better"
     t = validation_table(p=(0.04, 0.0398, 0.0398))
-    assert verdicts(fd.model_validation_findings({"whtc": t}), "2", "WHTC") == [False]
-    assert verdicts(fd.model_validation_findings({"whtc": t}, margin_pct=0.1), "2",
+    assert verdicts(validation_findings({"whtc": t}), "2", "WHTC") == [False]
+    assert verdicts(validation_findings({"whtc": t}, margin_pct=0.1), "2",
                     "WHTC") == [True]
 
 
@@ -148,8 +158,8 @@ def test_closed_loop_verdicts_flip(tmp_path):
 def test_ff_only_needs_both_errors_much_worse():
     # p_im +50 %, x_egr +10 %: not "much worse" (both must be >= 20 %)
     t = closed_loop_table(p=(0.08, 0.07, 0.06, 0.12), x=(0.010, 0.013, 0.009, 0.011))
-    assert verdicts(fd.closed_loop_findings({"whtc": t}), "7", "WHTC") == [False]
-    assert verdicts(fd.closed_loop_findings({"whtc": t}, much_worse_pct=5.0), "7",
+    assert verdicts(closed_loop_findings({"whtc": t}), "7", "WHTC") == [False]
+    assert verdicts(closed_loop_findings({"whtc": t}, much_worse_pct=5.0), "7",
                     "WHTC") == [True]
 
 
@@ -161,9 +171,9 @@ def test_pi_baseline(tmp_path):
     better_pi = closed_loop_table(p=(0.08, 0.07, 0.06, 0.12, 0.05), x=(0.012, 0.013, 0.01,
                                   0.05, 0.02), solve_max=(1, 1, 1, 0, 0), failures=(0,) * 5,
                                   controllers=ctl)
-    assert verdicts(fd.closed_loop_findings({"whtc": worse_pi}), "PI") == [True]
-    assert verdicts(fd.closed_loop_findings({"whtc": better_pi}), "PI") == [False]
-    assert verdicts(fd.closed_loop_findings({"whtc": closed_loop_table()}), "PI") == [None]
+    assert verdicts(closed_loop_findings({"whtc": worse_pi}), "PI") == [True]
+    assert verdicts(closed_loop_findings({"whtc": better_pi}), "PI") == [False]
+    assert verdicts(closed_loop_findings({"whtc": closed_loop_table()}), "PI") == [None]
 
 
 @pytest.mark.parametrize("kw, fails4, fails8", [
@@ -302,10 +312,8 @@ def _validation_rows(delayed_h50_p_im, x_egr_max):
 
 
 def test_structure_and_range_findings_follow_the_table():
-    from airpath.report.findings import model_validation_findings
-
     def by_id(t):
-        return {f.id: f for f in model_validation_findings({"whtc": t})}
+        return {f.id: f for f in validation_findings({"whtc": t})}
 
     good = by_id(_validation_rows(0.008, 0.5))
     assert good["S"].holds and good["R"].holds
@@ -314,7 +322,7 @@ def test_structure_and_range_findings_follow_the_table():
     assert bad["R"].holds is False and "1.3" in bad["R"].note
     # findings 2/3 are evaluated per structure
     assert sum(f.id == "2" and "delayed structure" in f.claim for f in
-               model_validation_findings({"whtc": _validation_rows(0.008, 0.5)})) == 1
+               validation_findings({"whtc": _validation_rows(0.008, 0.5)})) == 1
 
 
 def test_deviations_follow_the_config():

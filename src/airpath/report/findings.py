@@ -1,49 +1,73 @@
 """The study's findings, each checked against this run's artefacts.
 
-Every check returns :class:`Finding` rows: the claim, the study's number (from the paper), this
-run's number(s), a verdict ``holds`` (True / False / None = not tested) and a note. The criteria
-are fixed here and printed next to each verdict; nothing is tuned toward the paper's numbers.
-Inputs are DataFrames (``None`` when the artefact is missing, which gives "not tested").
+Each finding is a :class:`FindingSpec` (data): the artefact it reads and the columns it needs,
+what it is evaluated over (once, per cycle, per MPC), the claim, the study's number (from
+:mod:`airpath.report.paper_reference`), the criterion, and the short function that derives
+this run's number and the verdict. :func:`evaluate` is the one loop over the specs; it gives
+:class:`Finding` rows: the claim, the study's number, this run's number(s), a verdict ``holds``
+(True / False / None = not tested) and a note. The criteria are fixed here (:class:`Criteria`)
+and printed next to each verdict; nothing is tuned toward the paper's numbers. Inputs are
+DataFrames (``None`` when the artefact is missing, which gives "not tested").
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 import pandas as pd
 
 from airpath.engine.step_test import settling_time_s
 from airpath.errors import InputError
+from airpath.report.paper_reference import (
+    PAPER,
+    PaperNumber,
+    change_key,
+    paper_cycles,
+    paper_value,
+)
 
-#: The study's cycles; its Table I (model validation) is over the FTP only.
-STUDY_CYCLES = ("ftp", "whtc")
 #: Why a cycle of the study may be missing from this project.
 MISSING_CYCLE_REASON = {
     "ftp": "the US heavy-duty FTP table is not shipped with this project (no faithful copy), "
            "so no FTP results exist",
 }
+PERIOD_MS = paper_value("control_period_ms")   # the study's sampling and control period
+MPCS = ("mpc_A", "mpc_B", "mpc_C")
 
-# The study's numbers (change of the mean absolute error against the reference, in %).
-STUDY_TABLE_I = {"ftp": {"B": {"p_im": -30.0, "x_egr": -2.3}, "C": {"p_im": -29.1, "x_egr": -5.8}}}
-STUDY_CLOSED_LOOP = {  # Tables II (FTP) and III (WHTC), against MPC-A
-    "ftp": {"mpc_B": {"p_im": -10.6, "x_egr": 14.2}, "mpc_C": {"p_im": -15.3, "x_egr": 0.0},
-            "ff_only": {"p_im": 77.31, "x_egr": 192.0}},
-    "whtc": {"mpc_B": {"p_im": -2.4, "x_egr": 6.3}, "mpc_C": {"p_im": -6.6, "x_egr": -11.0},
-             "ff_only": {"p_im": 24.24, "x_egr": 339.4}},
-}
-STUDY_TABLE_NAME = {"ftp": "Table II", "whtc": "Table III"}
+# Columns each artefact must have for the findings that read it.
+STEP_COLUMNS = ("t_s", "case", "fuel_mm3", "speed_rpm", "u_egr_pct", "u_vgt_pct", "p_im_bar")
+VALIDATION_COLUMNS = ("model", "mean_abs_err_p_im_bar", "mean_abs_err_x_egr")
+TIP_COLUMNS = ("controller", "direction", "response_time_p_im_s", "overshoot_p_im_pct",
+               "response_time_x_egr_s", "overshoot_x_egr_pct", "steady_state_error_p_im_pct",
+               "steady_state_error_x_egr_pct")
+CLOSED_LOOP_COLUMNS = ("controller", "mean_abs_err_p_im_bar", "mean_abs_err_x_egr")
+SOLVE_COLUMNS = ("solve_time_median_ms", "solve_time_p99_ms", "solve_time_max_ms", "qp_failures")
+H50_COLUMNS = {"p_im": "mean_abs_err_p_im_bar_h50", "x_egr": "mean_abs_err_x_egr_h50"}
+#: Physical range an LPV model's free run over a cycle must stay in (issue 12).
+FREE_RUN_RANGE = {"x_egr": (-0.05, 1.0), "p_im_bar": (0.8, 4.0)}
+FREE_RUN_COLUMNS = tuple(f"freerun_{e}_{s}" for s in FREE_RUN_RANGE for e in ("min", "max"))
+#: The plant's actuator transport delays [s] (tau_dvgt, tau_degr of the published set).
+ACTUATOR_DELAYS_S = (0.040, 0.065)
+_ERR = {"p_im": "mean_abs_err_p_im_bar", "x_egr": "mean_abs_err_x_egr"}
 
-#: Default criteria (the study's own thresholds where it states them).
-RATIO_MIN = 1.5            # finding 1: Case II t90 at least this many times Case I's
-BETTER_MARGIN_PCT = 1.0    # "better": mean error at least this many % below the reference's
-MUCH_WORSE_PCT = 20.0      # finding 7: both mean errors at least this many % above MPC-A's
-T90_MAX_S = 2.0            # finding 4 (the study: "response time less than 2 s")
-OVERSHOOT_MAX_PCT = 5.0    # finding 4 (the study: "overshoot less than 5 %")
-SSE_TOL_PCT = 2.0          # finding 8: |steady-state error| <= this % of the step
-PERIOD_MS = 20.0           # the study's sampling and control period
+
+@dataclass(frozen=True)
+class Criteria:
+    """The thresholds of the verdicts (the study's own where it states them)."""
+
+    ratio_min: float = 1.5          # 1: Case II t90 at least this many times Case I's
+    fraction: float = 0.9           # 1: the response time is to this fraction of the change
+    min_change_bar: float = 1e-4    # 1: a step that moves p_im less is not tested
+    margin_pct: float = 1.0         # "better": mean error at least this many % below the ref's
+    much_worse_pct: float = 20.0    # 7: both mean errors at least this many % above MPC-A's
+    t90_max_s: float = paper_value("tip_in_out.response_time_max_s")          # 4
+    overshoot_max_pct: float = paper_value("tip_in_out.overshoot_max_pct")    # 4
+    sse_tol_pct: float = 2.0        # 8: |steady-state error| <= this % of the step
+    period_ms: float = PERIOD_MS    # C1: the control period a step must fit in
 
 
 @dataclass(frozen=True)
@@ -63,6 +87,79 @@ class Finding:
         return {True: "holds", False: "does not hold", None: "not tested"}[self.holds]
 
 
+@dataclass(frozen=True)
+class Case:
+    """One evaluation of a spec: its artefact (None = missing) and where it is from."""
+
+    table: pd.DataFrame | None
+    cycle: str = ""
+    structure: str = ""
+    controller: str = ""
+    run_cycles: tuple[str, ...] = ()   # this run's cycles (for the reason a cycle is absent)
+
+    @property
+    def in_run(self) -> bool:
+        return not self.cycle or self.cycle in self.run_cycles
+
+    @property
+    def where(self) -> str:
+        """The claim's bracket: 'WHTC' or 'WHTC, delayed structure'."""
+        return self.cycle.upper() + (f", {self.structure} structure" if self.structure else "")
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a spec's measure derives: this run's number, the verdict and a note; ``detail``
+    is appended to the claim in brackets, ``id`` / ``study`` replace the spec's."""
+
+    this_run: str
+    holds: bool | None
+    note: str = ""
+    detail: str = ""
+    id: str | None = None
+    study: str | None = None
+
+
+#: study text from (case, the spec's paper rows by key)
+StudyText = Callable[[Case, Mapping[str, PaperNumber]], str]
+
+
+@dataclass(frozen=True)
+class FindingSpec:
+    """One finding as data; :func:`evaluate` runs it over ``over``'s cases.
+
+    ``over``: 'once', 'mpcs' (per MPC), 'run cycles', 'study and run cycles' (the study's
+    ``study_cycles`` too, "not tested" when absent here) or 'study cycles'; ``by_structure``
+    splits a cycle's table into its structures' blocks. ``claim`` is formatted with ``where``
+    and ``controller``; ``missing`` (with ``cycle``) is the reason when the artefact is None;
+    ``columns`` are read from it (missing: InputError from ``source``, or not tested with
+    ``columns_missing`` when set); ``optional`` columns are read when present. ``paper``: the
+    reference rows ``study`` reads. ``measure(table, case)`` gives the Outcome(s).
+    """
+
+    id: str
+    artefact: str
+    over: str
+    claim: str
+    study: str | StudyText
+    criterion: str
+    measure: Callable[[pd.DataFrame, Case], Outcome | list[Outcome]]
+    missing: str
+    columns: tuple[str, ...]
+    source: str = ""
+    columns_missing: str | None = None
+    optional: tuple[str, ...] = ()
+    paper: tuple[str, ...] = ()
+    study_cycles: tuple[str, ...] = ()
+    by_structure: bool = False
+    criterion_if_absent: bool = True    # the criterion beside "not tested: no such cycle"
+
+
+# ---------------------------------------------------------------------------------------------
+# formatting and helpers
+# ---------------------------------------------------------------------------------------------
+
+
 def controller_label(name: str) -> str:
     """'mpc_A' -> 'MPC-A', 'ff_only' -> 'FF only', 'pi' -> 'PI'."""
     if name.endswith("_fuel_off"):
@@ -70,6 +167,10 @@ def controller_label(name: str) -> str:
     if name.startswith("mpc_"):
         return f"MPC-{name[4:]}"
     return {"ff_only": "FF only", "pi": "PI"}.get(name, name)
+
+
+def _model_label(name: str) -> str:
+    return f"Model {name}"
 
 
 def _pct(v: float) -> str:
@@ -94,21 +195,30 @@ def _require(df: pd.DataFrame, columns, source: str) -> None:
             raise InputError(source, c, f"column present (have {list(df.columns)})", "missing")
 
 
-def _not_tested(fid: str, claim: str, study: str, why: str, criterion: str = "") -> Finding:
-    return Finding(fid, claim, study, "—", None, criterion, f"not tested: {why}")
+def _untested(why: str, **kw) -> Outcome:
+    return Outcome("—", None, f"not tested: {why}", **kw)
 
 
-def _missing_cycle_reason(cycle: str, have: Mapping) -> str:
+def _missing_cycle_reason(cycle: str, have) -> str:
     if cycle in MISSING_CYCLE_REASON:
         return MISSING_CYCLE_REASON[cycle]
     return f"no {cycle.upper()} cycle in this run (cycles: {', '.join(sorted(have)) or 'none'})"
 
 
+def _changes(table: pd.DataFrame, key: str, ref: str, names, output: str) -> dict[str, float]:
+    """Change [%] of each name's mean |e_output| against ``ref``'s (rows by column ``key``)."""
+    t = table.set_index(key)
+    col = _ERR[output]
+    return {n: _change_pct(float(t.loc[n, col]), float(t.loc[ref, col])) for n in names}
+
+
+def _absent(table: pd.DataFrame, key: str, names) -> list[str]:
+    return [n for n in names if n not in set(table[key])]
+
+
 # ---------------------------------------------------------------------------------------------
 # 1. Case II (transient wall temperatures) slower than Case I after fuel / speed steps
 # ---------------------------------------------------------------------------------------------
-
-STEP_COLUMNS = ("t_s", "case", "fuel_mm3", "speed_rpm", "u_egr_pct", "u_vgt_pct", "p_im_bar")
 
 
 def operating_point_steps(case_i: pd.DataFrame) -> list[tuple[float, float, str]]:
@@ -133,150 +243,130 @@ def operating_point_steps(case_i: pd.DataFrame) -> list[tuple[float, float, str]
     return out
 
 
-def thermal_step_findings(step: pd.DataFrame | None, ratio_min: float = RATIO_MIN,
-                          fraction: float = 0.9, min_change_bar: float = 1e-4) -> list[Finding]:
-    """Finding 1, one row per fuel / speed step: the 90 % response time of p_im in Case II
-    against Case I, both towards Case I's value at the end of the segment (the cases share
-    steady states); holds if Case II's is more than ``ratio_min`` times Case I's."""
-    claim = ("With transient wall temperatures (Case II), p_im reacts much slower to an "
-             "operating-point change than with steady-state ones (Case I)")
-    study = "qualitative: 'much slower' (Sec. II.C, Fig. 3); no number given"
-    criterion = (f"t{int(fraction * 100)} of p_im (towards Case I's end-of-segment value): "
-                 f"Case II > {ratio_min:g} x Case I")
-    if step is None:
-        return [_not_tested("1", claim, study, "the step comparison "
-                            "(plant/step_thermal_comparison.parquet) is missing", criterion)]
-    _require(step, STEP_COLUMNS, "step comparison")
-    cases = {c: g.sort_values("t_s").reset_index(drop=True) for c, g in step.groupby("case")}
+def _thermal_steps(step: pd.DataFrame, case: Case, c: Criteria) -> list[Outcome]:
+    """Per fuel / speed step: t90 of p_im in Case II against Case I [s], both towards Case I's
+    value at the end of the segment (the cases share steady states)."""
+    cases = {k: g.sort_values("t_s").reset_index(drop=True) for k, g in step.groupby("case")}
     if "I" not in cases or "II" not in cases:
-        return [_not_tested("1", claim, study, f"cases present: {sorted(cases)}; need I and II",
-                            criterion)]
+        return [_untested(f"cases present: {sorted(cases)}; need I and II")]
     steps = operating_point_steps(cases["I"])
     if not steps:
-        return [_not_tested("1", claim, study, "the step schedule has no fuel or speed step",
-                            criterion)]
+        return [_untested("the step schedule has no fuel or speed step")]
+    one, two = cases["I"], cases["II"]
     out = []
     for k, (t0, t1, what) in enumerate(steps, start=1):
-        fid = f"1.{k}" if len(steps) > 1 else "1"
-        c1 = f"{claim} [{what} at t = {t0:g} s]"
-        one, two = cases["I"], cases["II"]
+        tag = dict(id=f"1.{k}" if len(steps) > 1 else "1", detail=f"{what} at t = {t0:g} s")
         seg = one[(one.t_s >= t0 - 1e-9) & (one.t_s < t1)]
         y_final = float(seg.p_im_bar.iloc[-1])
-        if abs(y_final - float(seg.p_im_bar.iloc[0])) < min_change_bar:
-            out.append(_not_tested(fid, c1, study, "p_im does not change at this step",
-                                   criterion))
+        if abs(y_final - float(seg.p_im_bar.iloc[0])) < c.min_change_bar:
+            out.append(_untested("p_im does not change at this step", **tag))
             continue
-        ta = settling_time_s(one.t_s.to_numpy(), one.p_im_bar.to_numpy(), t0, t1, fraction,
-                             y_final)
-        tb = settling_time_s(two.t_s.to_numpy(), two.p_im_bar.to_numpy(), t0, t1, fraction,
-                             y_final)
+        ta, tb = (settling_time_s(s.t_s.to_numpy(), s.p_im_bar.to_numpy(), t0, t1, c.fraction,
+                                  y_final) for s in (one, two))
         ratio = tb / ta if ta > 0 else float("inf")
         value = (f"Case I {_num(ta, 's')}, Case II {_num(tb, 's')} "
                  f"(ratio {'inf' if math.isinf(ratio) else f'{ratio:.2f}'})")
         note = f"segment {t0:g}-{t1:g} s"
         if math.isinf(tb):
             note += "; Case II did not reach 90 % within the segment"
-        out.append(Finding(fid, c1, study, value, bool(ratio > ratio_min), criterion, note))
+        out.append(Outcome(value, bool(ratio > c.ratio_min), note, **tag))
     return out
 
 
 # ---------------------------------------------------------------------------------------------
-# 2-3. Open-loop model validation (the study's Table I)
+# "better than the reference" (2, 3 on the validation tables; 5 on the closed-loop tables)
 # ---------------------------------------------------------------------------------------------
 
-VALIDATION_COLUMNS = ("model", "mean_abs_err_p_im_bar", "mean_abs_err_x_egr")
-_ERR = {"p_im": "mean_abs_err_p_im_bar", "x_egr": "mean_abs_err_x_egr"}
 
-
-def _changes(table: pd.DataFrame, key: str, ref: str, names, output: str) -> dict[str, float]:
-    t = table.set_index(key)
-    col = _ERR[output]
-    return {n: _change_pct(float(t.loc[n, col]), float(t.loc[ref, col])) for n in names}
-
-
-def _study_cycles(study: Mapping, have: Mapping) -> list[str]:
-    return sorted(set(study) | set(have))
-
-
-def _better(fid: str, claim: str, study: str, table: pd.DataFrame | None, cycle: str,
-            key: str, ref: str, names: list[str], output: str, margin_pct: float,
-            label, table_name: str) -> Finding:
-    criterion = (f"mean |e_{output}| of each of {', '.join(label(n) for n in names)} at least "
-                 f"{margin_pct:g} % below {label(ref)}'s")
-    if table is None:
-        return _not_tested(fid, claim, study, f"the {table_name} for {cycle} is missing",
-                           criterion)
-    _require(table, (key, *VALIDATION_COLUMNS[1:]), f"{table_name} {cycle}")
-    absent = [n for n in [ref, *names] if n not in set(table[key])]
+def _better(table: pd.DataFrame, case: Case, *, key: str, ref: str, names: Sequence[str],
+            output: str, margin_pct: float, label: Callable[[str], str], what: str) -> Outcome:
+    """Each name's mean |e_output| at least ``margin_pct`` % below ``ref``'s."""
+    absent = _absent(table, key, [ref, *names])
     if absent:
-        return _not_tested(fid, claim, study, f"no rows for {', '.join(map(label, absent))} "
-                           f"in the {table_name} for {cycle}", criterion)
+        return _untested(f"no rows for {', '.join(map(label, absent))} in the {what} for "
+                         f"{case.cycle}")
     ch = _changes(table, key, ref, names, output)
     value = ", ".join(f"{label(n)} {_pct(v)}" for n, v in ch.items()) + f" vs {label(ref)}"
-    ok = all(v <= -margin_pct for v in ch.values())
     failing = [label(n) for n, v in ch.items() if not v <= -margin_pct]
-    note = "" if ok else f"not met by {', '.join(failing)}"
-    return Finding(fid, claim, study, value, ok, criterion, note)
+    return Outcome(value, not failing, f"not met by {', '.join(failing)}" if failing else "")
 
 
-def _by_structure(table: pd.DataFrame | None) -> list[tuple[str, pd.DataFrame | None]]:
-    """A validation table's blocks per model structure, in table order ('' if it has none)."""
-    if table is None or "structure" not in table.columns:
-        return [("", table)]
-    return [(st, table[table.structure == st]) for st in table.structure.unique()]
+def _better_criterion(output: str, names: Sequence[str], ref: str, margin_pct: float,
+                      label: Callable[[str], str]) -> str:
+    return (f"mean |e_{output}| of each of {', '.join(label(n) for n in names)} at least "
+            f"{margin_pct:g} % below {label(ref)}'s")
 
 
-def model_validation_findings(tables: Mapping[str, pd.DataFrame | None],
-                              margin_pct: float = BETTER_MARGIN_PCT) -> list[Finding]:
-    """Findings 2 (Models B and C predict p_im better than A) and 3 (Model C predicts x_egr
-    better than A), one row per cycle (the study's cycle, FTP, and this run's cycles) and
-    model structure (the structure of record first), then S (the delayed structure predicts
-    both outputs 50 steps ahead better than the first-order one, for every model)."""
-    def label(m):
-        return f"Model {m}"
-
-    out = []
-    for fid, output, names, claim in (
-            ("2", "p_im", ["B", "C"], "Models B and C predict p_im better than Model A"),
-            ("3", "x_egr", ["C"], "Model C predicts x_egr better than Model A")):
-        for cycle in _study_cycles(STUDY_TABLE_I, tables):
-            ref_cycle = cycle if cycle in STUDY_TABLE_I else "ftp"
-            s = STUDY_TABLE_I[ref_cycle]
-            study = ", ".join(f"{label(n)} {_pct(s[n][output])}" for n in names)
-            study += f" (Table I, {ref_cycle.upper()})"
-            if cycle not in tables:
-                out.append(_not_tested(fid, f"{claim} [{cycle.upper()}]", study,
-                                       _missing_cycle_reason(cycle, tables)))
-                continue
-            for structure, block in _by_structure(tables[cycle]):
-                where = cycle.upper() + (f", {structure} structure" if structure else "")
-                f = _better(fid, f"{claim} [{where}]", study, block, cycle, "model", "A", names,
-                            output, margin_pct, label, "model validation table")
-                if ref_cycle != cycle and f.holds is not None:
-                    extra = (f"study number is over the FTP; this run validates over "
-                             f"{cycle.upper()}")
-                    f = Finding(f.id, f.claim, f.study, f.this_run, f.holds, f.criterion,
-                                "; ".join(x for x in (f.note, extra) if x))
-                out.append(f)
-    out += [_structure_finding(cycle, t) for cycle, t in sorted(tables.items())]
-    out += [_range_finding(cycle, t) for cycle, t in sorted(tables.items())]
-    return out
+def _validation_better(table: pd.DataFrame, case: Case, **kw) -> Outcome:
+    """_better over a validation table; says so when the study's number is over another
+    cycle."""
+    o = _better(table, case, key="model", ref="A", label=_model_label,
+                what="model validation table", **kw)
+    if case.cycle in paper_cycles("validation") or o.holds is None:
+        return o
+    extra = f"study number is over the FTP; this run validates over {case.cycle.upper()}"
+    return replace(o, note="; ".join(x for x in (o.note, extra) if x))
 
 
-#: The plant's actuator transport delays [s] (tau_dvgt, tau_degr of the published set).
-ACTUATOR_DELAYS_S = (0.040, 0.065)
-#: Physical range an LPV model's free run over a cycle must stay in (issue 12).
-FREE_RUN_RANGE = {"x_egr": (-0.05, 1.0), "p_im_bar": (0.8, 4.0)}
+def _validation_study(case: Case, ref: Mapping[str, PaperNumber], names, output) -> str:
+    """The study's Table I changes (over the FTP when this cycle is not the study's)."""
+    cycle = case.cycle if case.cycle in paper_cycles("validation") else "ftp"
+    rows = {n: ref[change_key("validation", cycle, n, output)] for n in names}
+    return (", ".join(f"{_model_label(n)} {_pct(r.value)}" for n, r in rows.items())
+            + f" ({rows[names[0]].where}, {cycle.upper()})")
 
 
-def _range_finding(cycle: str, table: pd.DataFrame | None) -> Finding:
-    claim = (f"Every LPV model's free run stays in the physical range: x_egr in [-0.05, 1], "
-             f"p_im in [0.8, 4] bar [{cycle.upper()}]")
-    study = "— (not reported in the study)"
-    k = "min and max of each model's (and structure's) free-run prediction over the window"
-    cols = [f"freerun_{e}_{s}" for s in FREE_RUN_RANGE for e in ("min", "max")]
-    if table is None or not set(cols) <= set(table.columns):
-        return _not_tested("R", claim, study, "no free-run ranges in the validation table", k)
+def _closed_loop_study(case: Case, ref: Mapping[str, PaperNumber], names, output) -> str:
+    """The study's Table II / III changes against MPC-A."""
+    if case.cycle not in paper_cycles("closed_loop"):
+        return f"not in the study ({case.cycle.upper()})"
+    rows = {n: ref[change_key("closed_loop", case.cycle, n, output)] for n in names}
+    return (", ".join(f"{controller_label(n)} {_pct(r.value)}" for n, r in rows.items())
+            + f" vs MPC-A ({rows[names[0]].where}, {case.cycle.upper()})")
+
+
+def _keys(artefact: str, cycles, names, outputs) -> tuple[str, ...]:
+    return tuple(change_key(artefact, c, n, o) for c in cycles for n in names for o in outputs)
+
+
+# ---------------------------------------------------------------------------------------------
+# S, R. Beyond the study: the delayed structure and the free-run range
+# ---------------------------------------------------------------------------------------------
+
+
+def _structure_gain(table: pd.DataFrame, case: Case) -> Outcome:
+    """Change [%] of each model's 50-step-ahead errors, delayed against first order."""
+    t = table.set_index(["structure", "model"])
+    parts, failing = [], []
+    for m in sorted(table.model.unique()):
+        if ("delayed", m) not in t.index or ("first_order", m) not in t.index:
+            return _untested(f"Model {m} lacks a structure")
+        ch = {o: _change_pct(float(t.loc[("delayed", m), c]), float(t.loc[("first_order", m), c]))
+              for o, c in H50_COLUMNS.items()}
+        parts.append(f"Model {m} p_im {_pct(ch['p_im'])}, x_egr {_pct(ch['x_egr'])}")
+        if not all(v < 0 for v in ch.values()):
+            failing.append(f"Model {m}")
+    note = f"not met by {', '.join(failing)}" if failing else ""
+    if failing and {"time_constant_p_im_s", "time_constant_x_egr_s"} <= set(table.columns):
+        note += _why_delays_matter(table[table.structure == "first_order"])
+    return Outcome("; ".join(parts) + " vs first order", not failing, note)
+
+
+def _why_delays_matter(first_order: pd.DataFrame) -> str:
+    """The actuator delays as a share of each state's own time constant (median over nodes)."""
+    tp = first_order.time_constant_p_im_s.median()
+    tx = first_order.time_constant_x_egr_s.median()
+    lo, hi = ACTUATOR_DELAYS_S
+    return (f". Why: the plant's actuator delays ({1e3 * lo:.0f}-{1e3 * hi:.0f} ms) are "
+            f"up to {100 * hi / tx:.0f} % of x_egr's own time constant ({_num(tx)} s, "
+            f"median over the nodes) but {100 * hi / tp:.0f} % of p_im's ({_num(tp)} s): "
+            "the delays decide x_egr's "
+            "1 s-ahead prediction, while p_im's is set by the turbocharger's lag and the "
+            "operating point moving within the second, which neither structure has")
+
+
+def _free_run_range(table: pd.DataFrame, case: Case) -> Outcome:
+    """Each model's free-run min..max against FREE_RUN_RANGE."""
     parts, failing = [], []
     for _, r in table.iterrows():
         name = f"Model {r.model}" + (f" ({r.structure})" if "structure" in r else "")
@@ -286,206 +376,108 @@ def _range_finding(cycle: str, table: pd.DataFrame | None) -> Finding:
         parts.append(f"{name} x_egr {_num(r.freerun_min_x_egr)}..{_num(r.freerun_max_x_egr)}")
         if bad:
             failing.append(f"{name}: {', '.join(bad)}")
-    return Finding("R", claim, study, "; ".join(parts), not failing, k,
+    return Outcome("; ".join(parts), not failing,
                    ("outside: " + "; ".join(failing)) if failing else "")
 
 
-def _structure_finding(cycle: str, table: pd.DataFrame | None) -> Finding:
-    claim = (f"The delayed structure predicts p_im and x_egr 1 s ahead better than the study's "
-             f"first-order one, for every model [{cycle.upper()}]")
-    study = "— (the study identifies first-order models only)"
-    cols = {"p_im": "mean_abs_err_p_im_bar_h50", "x_egr": "mean_abs_err_x_egr_h50"}
-    k = "mean 50-step-ahead |error| of each model's delayed structure below its first order's"
-    need = {"structure", *cols.values()}
-    if table is None or not need <= set(table.columns):
-        return _not_tested("S", claim, study, "no per-structure 50-step-ahead errors", k)
-    t = table.set_index(["structure", "model"])
+# ---------------------------------------------------------------------------------------------
+# 4, 8. Tip-in / tip-out (the study's Fig. 10)
+# ---------------------------------------------------------------------------------------------
+
+
+def _tip_rows(table: pd.DataFrame, case: Case):
+    """(tag, row, output) of one MPC's tip-in/out rows, or None when it has none."""
+    rows = table[table.controller == case.controller]
+    if rows.empty:
+        return None
+    return [(f"{r.direction} {o}", r, o) for r in rows.itertuples(index=False)
+            for o in ("p_im", "x_egr")]
+
+
+def _no_tip_rows(case: Case) -> Outcome:
+    return _untested(f"no {controller_label(case.controller)} rows in the tip-in/out table")
+
+
+def _tip_speed(table: pd.DataFrame, case: Case, c: Criteria) -> Outcome:
+    """t90 [s] and overshoot [%] of p_im and x_egr, tip-in and tip-out."""
+    rows = _tip_rows(table, case)
+    if rows is None:
+        return _no_tip_rows(case)
     parts, failing = [], []
-    for m in sorted(table.model.unique()):
-        if ("delayed", m) not in t.index or ("first_order", m) not in t.index:
-            return _not_tested("S", claim, study, f"Model {m} lacks a structure", k)
-        ch = {o: _change_pct(float(t.loc[("delayed", m), c]), float(t.loc[("first_order", m), c]))
-              for o, c in cols.items()}
-        parts.append(f"Model {m} p_im {_pct(ch['p_im'])}, x_egr {_pct(ch['x_egr'])}")
-        if not all(v < 0 for v in ch.values()):
-            failing.append(f"Model {m}")
-    note = f"not met by {', '.join(failing)}" if failing else ""
-    if failing and {"time_constant_p_im_s", "time_constant_x_egr_s"} <= set(table.columns):
-        fo = table[table.structure == "first_order"]
-        tp, tx = fo.time_constant_p_im_s.median(), fo.time_constant_x_egr_s.median()
-        lo, hi = ACTUATOR_DELAYS_S
-        note += (f". Why: the plant's actuator delays ({1e3 * lo:.0f}-{1e3 * hi:.0f} ms) are "
-                 f"up to {100 * hi / tx:.0f} % of x_egr's own time constant ({_num(tx)} s, "
-                 f"median over the nodes) but {100 * hi / tp:.0f} % of p_im's ({_num(tp)} s): "
-                 "the delays decide x_egr's "
-                 "1 s-ahead prediction, while p_im's is set by the turbocharger's lag and the "
-                 "operating point moving within the second, which neither structure has")
-    return Finding("S", claim, study, "; ".join(parts) + " vs first order", not failing, k, note)
+    for tag, r, o in rows:
+        t90 = float(getattr(r, f"response_time_{o}_s"))
+        ov = float(getattr(r, f"overshoot_{o}_pct"))
+        parts.append(f"{tag}: {_num(t90, 's')} / {ov:.1f} %")
+        if not (t90 <= c.t90_max_s and ov < c.overshoot_max_pct):
+            failing.append(tag)
+    return Outcome("; ".join(parts), not failing,
+                   f"not met at {', '.join(failing)}" if failing else "")
+
+
+def _tip_steady_state(table: pd.DataFrame, case: Case, c: Criteria) -> Outcome:
+    """Steady-state error [% of the step] of p_im and x_egr, tip-in and tip-out."""
+    rows = _tip_rows(table, case)
+    if rows is None:
+        return _no_tip_rows(case)
+    parts, failing = [], []
+    for tag, r, o in rows:
+        sse = float(getattr(r, f"steady_state_error_{o}_pct"))
+        parts.append(f"{tag}: {sse:+.1f} %")
+        if not abs(sse) <= c.sse_tol_pct:
+            failing.append(tag)
+    return Outcome("; ".join(parts), not failing,
+                   f"not met at {', '.join(failing)}" if failing else "")
+
+
+def _tip_speed_study(case: Case, ref: Mapping[str, PaperNumber]) -> str:
+    t90 = ref["tip_in_out.response_time_max_s"]
+    ov = ref["tip_in_out.overshoot_max_pct"]
+    return (f"all MPCs: response time < {t90.value:g} s, overshoot < {ov.value:g} % "
+            f"({t90.where})")
 
 
 # ---------------------------------------------------------------------------------------------
-# 4, 8. Tip-in / tip-out (the study's Fig. 9)
+# 6, 7, F, C1, C2, PI. Closed loop over the cycles (Tables II, III) and beyond the study
 # ---------------------------------------------------------------------------------------------
 
-TIP_COLUMNS = ("controller", "direction", "response_time_p_im_s", "overshoot_p_im_pct",
-               "response_time_x_egr_s", "overshoot_x_egr_pct", "steady_state_error_p_im_pct",
-               "steady_state_error_x_egr_pct")
-MPCS = ("mpc_A", "mpc_B", "mpc_C")
+
+def _no_rows(table: pd.DataFrame, names) -> Outcome | None:
+    absent = _absent(table, "controller", names)
+    return _untested(f"no rows for {', '.join(map(controller_label, absent))}") if absent \
+        else None
 
 
-def tip_in_out_findings(table: pd.DataFrame | None, t90_max_s: float = T90_MAX_S,
-                        overshoot_max_pct: float = OVERSHOOT_MAX_PCT,
-                        sse_tol_pct: float = SSE_TOL_PCT, controllers=MPCS) -> list[Finding]:
-    """Finding 4 (every MPC reaches the set-points within ``t90_max_s`` with less than
-    ``overshoot_max_pct`` overshoot, both outputs, tip-in and tip-out) and finding 8 (no
-    steady-state error: |sse| <= ``sse_tol_pct`` % of the step), one row per MPC."""
-    c4 = f"reaches the set-points within {t90_max_s:g} s with < {overshoot_max_pct:g} % overshoot"
-    s4 = (f"all MPCs: response time < {t90_max_s:g} s, overshoot < {overshoot_max_pct:g} % "
-          "(Sec. V.A, Fig. 9)")
-    k4 = (f"t90 <= {t90_max_s:g} s and overshoot < {overshoot_max_pct:g} % for p_im and x_egr, "
-          "tip-in and tip-out")
-    c8 = "tracks the set-points with no steady-state error"
-    s8 = "no steady-state errors (Sec. V.B)"
-    k8 = f"|steady-state error| <= {sse_tol_pct:g} % of the step, p_im and x_egr, tip-in and -out"
-    out4, out8 = [], []
-    for ctl in controllers:
-        lab = controller_label(ctl)
-        if table is None:
-            why = "the tip-in/out table (tables/tip_in_out.csv) is missing"
-            out4.append(_not_tested("4", f"{lab} {c4}", s4, why, k4))
-            out8.append(_not_tested("8", f"{lab} {c8}", s8, why, k8))
-            continue
-        _require(table, TIP_COLUMNS, "tip-in/out table")
-        rows = table[table.controller == ctl]
-        if rows.empty:
-            why = f"no {lab} rows in the tip-in/out table"
-            out4.append(_not_tested("4", f"{lab} {c4}", s4, why, k4))
-            out8.append(_not_tested("8", f"{lab} {c8}", s8, why, k8))
-            continue
-        parts4, fail4, parts8, fail8 = [], [], [], []
-        for r in rows.itertuples(index=False):
-            for o in ("p_im", "x_egr"):
-                t90 = float(getattr(r, f"response_time_{o}_s"))
-                ov = float(getattr(r, f"overshoot_{o}_pct"))
-                sse = float(getattr(r, f"steady_state_error_{o}_pct"))
-                tag = f"{r.direction} {o}"
-                parts4.append(f"{tag}: {_num(t90, 's')} / {ov:.1f} %")
-                parts8.append(f"{tag}: {sse:+.1f} %")
-                if not (t90 <= t90_max_s and ov < overshoot_max_pct):
-                    fail4.append(tag)
-                if not abs(sse) <= sse_tol_pct:
-                    fail8.append(tag)
-        out4.append(Finding("4", f"{lab} {c4}", s4, "; ".join(parts4), not fail4, k4,
-                            f"not met at {', '.join(fail4)}" if fail4 else ""))
-        out8.append(Finding("8", f"{lab} {c8}", s8, "; ".join(parts8), not fail8, k8,
-                            f"not met at {', '.join(fail8)}" if fail8 else ""))
-    return out4 + out8
+def _mpc_c_best_x_egr(table: pd.DataFrame, case: Case) -> Outcome:
+    """Mean |e_x_egr| of the three MPCs; holds if MPC-C's is the lowest."""
+    if (missing := _no_rows(table, MPCS)) is not None:
+        return missing
+    t = table.set_index("controller")
+    err = {m: float(t.loc[m, "mean_abs_err_x_egr"]) for m in MPCS}
+    ch = _changes(table, "controller", "mpc_A", ["mpc_B", "mpc_C"], "x_egr")
+    value = (", ".join(f"{controller_label(m)} {err[m]:.4g}" for m in MPCS)
+             + f" (MPC-B {_pct(ch['mpc_B'])}, MPC-C {_pct(ch['mpc_C'])} vs MPC-A)")
+    best = min(err, key=err.get)
+    return Outcome(value, best == "mpc_C",
+                   "" if best == "mpc_C" else f"best is {controller_label(best)}")
 
 
-# ---------------------------------------------------------------------------------------------
-# 5-7, computational evidence, PI baseline. Closed loop over the cycles (Tables II, III)
-# ---------------------------------------------------------------------------------------------
-
-CLOSED_LOOP_COLUMNS = ("controller", "mean_abs_err_p_im_bar", "mean_abs_err_x_egr")
-SOLVE_COLUMNS = ("solve_time_median_ms", "solve_time_p99_ms", "solve_time_max_ms", "qp_failures")
-
-
-def _study_change(cycle: str, names, output: str) -> str:
-    if cycle not in STUDY_CLOSED_LOOP:
-        return f"not in the study ({cycle.upper()})"
-    s = STUDY_CLOSED_LOOP[cycle]
-    return (", ".join(f"{controller_label(n)} {_pct(s[n][output])}" for n in names)
-            + f" vs MPC-A ({STUDY_TABLE_NAME[cycle]}, {cycle.upper()})")
+def _ff_only_much_worse(table: pd.DataFrame, case: Case, much_worse_pct: float) -> Outcome:
+    """Change [%] of FF only's mean errors against MPC-A's; both must be >= much_worse_pct."""
+    if (missing := _no_rows(table, ("mpc_A", "ff_only"))) is not None:
+        return missing
+    ch = {o: _changes(table, "controller", "mpc_A", ["ff_only"], o)["ff_only"]
+          for o in ("p_im", "x_egr")}
+    failing = [o for o, v in ch.items() if not v >= much_worse_pct]
+    return Outcome(f"p_im {_pct(ch['p_im'])}, x_egr {_pct(ch['x_egr'])} vs MPC-A", not failing,
+                   f"not met for {', '.join(failing)}" if failing else "")
 
 
-def closed_loop_findings(tables: Mapping[str, pd.DataFrame | None],
-                         margin_pct: float = BETTER_MARGIN_PCT,
-                         much_worse_pct: float = MUCH_WORSE_PCT,
-                         period_ms: float = PERIOD_MS) -> list[Finding]:
-    """Findings 5 (MPC-B, MPC-C track p_im better than MPC-A), 6 (MPC-C tracks x_egr best on
-    the WHTC), 7 (feed-forward only is much worse), then the computational evidence (solve
-    times against ``period_ms``, QP failures) and the PI baseline, one row per cycle."""
-    out: list[Finding] = []
-    cycles = _study_cycles(STUDY_CLOSED_LOOP, tables)
-
-    def missing(cycle):
-        return _missing_cycle_reason(cycle, tables)
-
-    # 5
-    claim5 = "MPC-B and MPC-C track p_im better than MPC-A"
-    for cycle in cycles:
-        c = f"{claim5} [{cycle.upper()}]"
-        study = _study_change(cycle, ["mpc_B", "mpc_C"], "p_im")
-        if cycle not in tables:
-            out.append(_not_tested("5", c, study, missing(cycle)))
-            continue
-        out.append(_better("5", c, study, tables[cycle], cycle, "controller", "mpc_A",
-                           ["mpc_B", "mpc_C"], "p_im", margin_pct, controller_label,
-                           "closed-loop table"))
-    # 6 (the study claims it for the WHTC only; over the FTP MPC-C equals MPC-A: 0 %)
-    cycle = "whtc"
-    c6 = "MPC-C tracks x_egr best of the three MPCs [WHTC]"
-    s6 = "MPC-C -11.0 %, MPC-B +6.3 % vs MPC-A (Table III, WHTC)"
-    k6 = "MPC-C has the lowest mean |e_x_egr| of MPC-A, -B, -C"
-    table = tables.get(cycle)
-    if cycle not in tables:
-        out.append(_not_tested("6", c6, s6, missing(cycle), k6))
-    elif table is None:
-        out.append(_not_tested("6", c6, s6, "the closed-loop table for whtc is missing", k6))
-    else:
-        _require(table, CLOSED_LOOP_COLUMNS, "closed-loop table whtc")
-        absent = [m for m in MPCS if m not in set(table.controller)]
-        if absent:
-            out.append(_not_tested("6", c6, s6, "no rows for "
-                                   f"{', '.join(map(controller_label, absent))}", k6))
-        else:
-            t = table.set_index("controller")
-            err = {m: float(t.loc[m, "mean_abs_err_x_egr"]) for m in MPCS}
-            ch = _changes(table, "controller", "mpc_A", ["mpc_B", "mpc_C"], "x_egr")
-            value = (", ".join(f"{controller_label(m)} {err[m]:.4g}" for m in MPCS)
-                     + f" (MPC-B {_pct(ch['mpc_B'])}, MPC-C {_pct(ch['mpc_C'])} vs MPC-A)")
-            best = min(err, key=err.get)
-            out.append(Finding("6", c6, s6, value, best == "mpc_C", k6,
-                               "" if best == "mpc_C" else f"best is {controller_label(best)}"))
-    # 7
-    claim7 = "Feed-forward only tracks much worse than MPC-A"
-    k7 = f"FF only: both mean |e_p_im| and mean |e_x_egr| >= {much_worse_pct:g} % above MPC-A's"
-    for cycle in cycles:
-        c = f"{claim7} [{cycle.upper()}]"
-        study = f"not in the study ({cycle.upper()})"
-        if cycle in STUDY_CLOSED_LOOP:
-            s = STUDY_CLOSED_LOOP[cycle]["ff_only"]
-            study = (f"p_im {_pct(s['p_im'])}, x_egr {_pct(s['x_egr'])} vs MPC-A "
-                     f"({STUDY_TABLE_NAME[cycle]}, {cycle.upper()})")
-        if cycle not in tables:
-            out.append(_not_tested("7", c, study, missing(cycle), k7))
-            continue
-        table = tables[cycle]
-        if table is None:
-            out.append(_not_tested("7", c, study, f"the closed-loop table for {cycle} is missing",
-                                   k7))
-            continue
-        _require(table, CLOSED_LOOP_COLUMNS, f"closed-loop table {cycle}")
-        absent = [m for m in ("mpc_A", "ff_only") if m not in set(table.controller)]
-        if absent:
-            out.append(_not_tested("7", c, study, "no rows for "
-                                   f"{', '.join(map(controller_label, absent))}", k7))
-            continue
-        ch = {o: _changes(table, "controller", "mpc_A", ["ff_only"], o)["ff_only"]
-              for o in ("p_im", "x_egr")}
-        ok = all(v >= much_worse_pct for v in ch.values())
-        value = f"p_im {_pct(ch['p_im'])}, x_egr {_pct(ch['x_egr'])} vs MPC-A"
-        failing = [o for o, v in ch.items() if not v >= much_worse_pct]
-        out.append(Finding("7", c, study, value, ok, k7,
-                           "" if ok else f"not met for {', '.join(failing)}"))
-    for cycle in sorted(tables):
-        out.append(_fuel_term(cycle, tables[cycle]))
-    # computational evidence and PI baseline: this run's cycles only
-    for cycle in sorted(tables):
-        out.extend(_computation(cycle, tables[cycle], period_ms))
-    for cycle in sorted(tables):
-        out.append(_pi_baseline(cycle, tables[cycle]))
-    return out
+def _ff_only_study(case: Case, ref: Mapping[str, PaperNumber]) -> str:
+    if case.cycle not in paper_cycles("closed_loop"):
+        return f"not in the study ({case.cycle.upper()})"
+    p, x = (ref[change_key("closed_loop", case.cycle, "ff_only", o)] for o in ("p_im", "x_egr"))
+    return (f"p_im {_pct(p.value)}, x_egr {_pct(x.value)} vs MPC-A "
+            f"({p.where}, {case.cycle.upper()})")
 
 
 FUEL_TERM_NOTE = (
@@ -497,93 +489,269 @@ FUEL_TERM_NOTE = (
     "held afterwards: df_j = 0 for j >= 1).")
 
 
-def _fuel_term(cycle: str, table: pd.DataFrame | None) -> Finding:
-    """Finding F: Model C with the measured fuel change against Model C without it."""
-    claim = f"Model C's fuel term (measured fuel change) improves MPC-C [{cycle.upper()}]"
-    study = "not in the study (its LPV form leaves the fuel column inert)"
-    crit = "MPC-C's mean |e_p_im| and mean |e_x_egr| below MPC-C (no fuel term)'s"
-    if table is None:
-        return _not_tested("F", claim, study, f"the closed-loop table for {cycle} is missing",
-                           crit)
-    names = set(table.controller.astype(str))
-    if not {"mpc_C", "mpc_C_fuel_off"} <= names:
-        return _not_tested("F", claim, study, "MPC-C with and without the fuel term not both "
-                           "in the closed-loop table", crit)
+def _fuel_term(table: pd.DataFrame, case: Case) -> Outcome:
+    """Change [%] of MPC-C's mean errors against MPC-C without the measured fuel change."""
+    if not {"mpc_C", "mpc_C_fuel_off"} <= set(table.controller.astype(str)):
+        return _untested("MPC-C with and without the fuel term not both in the closed-loop "
+                         "table")
     ch = {o: _changes(table, "controller", "mpc_C_fuel_off", ["mpc_C"], o)["mpc_C"]
           for o in ("p_im", "x_egr")}
-    ok = all(v < 0 for v in ch.values())
     value = (f"MPC-C vs MPC-C (no fuel term): p_im {_pct(ch['p_im'])}, "
              f"x_egr {_pct(ch['x_egr'])}")
-    return Finding("F", claim, study, value, ok, crit, FUEL_TERM_NOTE)
+    return Outcome(value, all(v < 0 for v in ch.values()), FUEL_TERM_NOTE)
 
 
-def _computation(cycle: str, table: pd.DataFrame | None, period_ms: float) -> list[Finding]:
-    study = (f"{period_ms:g} ms sampling and control period (Sec. V); the study reports no "
-             "solve times (MPCTools, offline)")
-    c1 = f"Every MPC step fits in the {period_ms:g} ms control period [{cycle.upper()}]"
-    k1 = f"max controller step time < {period_ms:g} ms for every MPC"
-    c2 = f"No QP failures (fallback steps) [{cycle.upper()}]"
-    k2 = "qp_failures == 0 for every MPC"
-    if table is None:
-        why = f"the closed-loop table for {cycle} is missing"
-        return [_not_tested("C1", c1, study, why, k1), _not_tested("C2", c2, "—", why, k2)]
-    mpcs = table[table.controller.astype(str).str.startswith("mpc_")]
-    if mpcs.empty or any(c not in table.columns for c in SOLVE_COLUMNS):
-        why = "no MPC rows with solve times in the closed-loop table"
-        return [_not_tested("C1", c1, study, why, k1), _not_tested("C2", c2, "—", why, k2)]
+def _mpc_rows(table: pd.DataFrame) -> pd.DataFrame:
+    return table[table.controller.astype(str).str.startswith("mpc_")]
+
+
+_NO_SOLVE_TIMES = "no MPC rows with solve times in the closed-loop table"
+
+
+def _step_times(table: pd.DataFrame, case: Case, period_ms: float) -> Outcome:
+    """Median, p99 and max controller step time [ms] of each MPC against the period."""
+    mpcs = _mpc_rows(table)
+    if mpcs.empty:
+        return _untested(_NO_SOLVE_TIMES)
     times = "; ".join(f"{controller_label(r.controller)}: median {r.solve_time_median_ms:.3g}, "
                       f"p99 {r.solve_time_p99_ms:.3g}, max {r.solve_time_max_ms:.3g} ms"
                       for r in mpcs.itertuples(index=False))
     worst = float(mpcs.solve_time_max_ms.max())
+    return Outcome(times, bool(worst < period_ms),
+                   f"worst step {worst:.3g} ms = {100 * worst / period_ms:.0f} % of the period; "
+                   "times measured on this machine")
+
+
+def _qp_failures(table: pd.DataFrame, case: Case) -> Outcome:
+    """QP failures (fallback steps) of each MPC."""
+    mpcs = _mpc_rows(table)
+    if mpcs.empty:
+        return _untested(_NO_SOLVE_TIMES)
     fails = "; ".join(f"{controller_label(r.controller)}: {int(r.qp_failures)}"
                       + (f" of {int(r.n_samples)} steps" if "n_samples" in mpcs.columns else "")
                       for r in mpcs.itertuples(index=False))
     n_fail = int(mpcs.qp_failures.sum())
-    return [
-        Finding("C1", c1, study, times, bool(worst < period_ms), k1,
-                f"worst step {worst:.3g} ms = {100 * worst / period_ms:.0f} % of the period; "
-                "times measured on this machine"),
-        Finding("C2", c2, "— (not reported in the study)", fails, n_fail == 0, k2,
-                "" if n_fail == 0 else f"{n_fail} fallback steps in total"),
-    ]
+    # the tested row names the study's silence; its "not tested" rows say only "—"
+    return Outcome(fails, n_fail == 0, "" if n_fail == 0 else f"{n_fail} fallback steps in total",
+                   study="— (not reported in the study)")
 
 
-def _pi_baseline(cycle: str, table: pd.DataFrame | None) -> Finding:
-    claim = f"Every MPC tracks p_im and x_egr better than the production-style PI [{cycle.upper()}]"
-    study = "— (the study has no PI baseline)"
-    k = "mean |e_p_im| and mean |e_x_egr| of each MPC below the PI's"
-    if table is None:
-        return _not_tested("PI", claim, study, f"the closed-loop table for {cycle} is missing", k)
+def _pi_baseline(table: pd.DataFrame, case: Case) -> Outcome:
+    """Change [%] of each MPC's mean errors against the PI's."""
     if "pi" not in set(table.controller):
-        return _not_tested("PI", claim, study, "no PI baseline in this run (controller 'pi' "
-                           "not among closed_loop.controllers)", k)
-    _require(table, CLOSED_LOOP_COLUMNS, f"closed-loop table {cycle}")
+        return _untested("no PI baseline in this run (controller 'pi' not among "
+                         "closed_loop.controllers)")
     mpcs = [m for m in MPCS if m in set(table.controller)]
     if not mpcs:
-        return _not_tested("PI", claim, study, "no MPC rows in the closed-loop table", k)
+        return _untested("no MPC rows in the closed-loop table")
     parts, failing = [], []
     for m in mpcs:
         ch = {o: _changes(table, "controller", "pi", [m], o)[m] for o in ("p_im", "x_egr")}
         parts.append(f"{controller_label(m)} p_im {_pct(ch['p_im'])}, x_egr {_pct(ch['x_egr'])}")
         if not all(v < 0 for v in ch.values()):
             failing.append(controller_label(m))
-    return Finding("PI", claim, study, "; ".join(parts) + " vs PI", not failing, k,
+    return Outcome("; ".join(parts) + " vs PI", not failing,
                    f"not met by {', '.join(failing)}" if failing else "")
+
+
+# ---------------------------------------------------------------------------------------------
+# the specs, in the study's order (1-8), then beyond the study
+# ---------------------------------------------------------------------------------------------
+
+_CL_MISSING = "the closed-loop table for {cycle} is missing"
+
+
+def finding_specs(c: Criteria | None = None) -> tuple[tuple[FindingSpec, ...], ...]:
+    """The findings as data, in report order, with criteria ``c`` (default Criteria()). Specs
+    in one inner tuple are evaluated side by side for each case (C1 and C2 per cycle)."""
+    c = c or Criteria()
+    val = dict(artefact="validation", over="study and run cycles",
+               study_cycles=paper_cycles("validation"), by_structure=True,
+               missing="the model validation table for {cycle} is missing",
+               columns=VALIDATION_COLUMNS, source="model validation table {cycle}",
+               criterion_if_absent=False)
+    cl = dict(artefact="closed_loop", missing=_CL_MISSING, columns=CLOSED_LOOP_COLUMNS,
+              source="closed-loop table {cycle}")
+    tip = dict(artefact="tip_in_out", over="mpcs", columns=TIP_COLUMNS,
+               source="tip-in/out table",
+               missing="the tip-in/out table (tables/tip_in_out.csv) is missing")
+    cl_cycles = paper_cycles("closed_loop")
+    fo_why = "no per-structure 50-step-ahead errors"
+    range_why = "no free-run ranges in the validation table"
+    period = c.period_ms
+    f1 = FindingSpec(
+        "1", "step", "once",
+        "With transient wall temperatures (Case II), p_im reacts much slower to an "
+        "operating-point change than with steady-state ones (Case I)",
+        "qualitative: 'much slower' (Sec. II.C, Fig. 3); no number given",
+        f"t{int(c.fraction * 100)} of p_im (towards Case I's end-of-segment value): "
+        f"Case II > {c.ratio_min:g} x Case I",
+        partial(_thermal_steps, c=c),
+        "the step comparison (plant/step_thermal_comparison.parquet) is missing",
+        STEP_COLUMNS, source="step comparison")
+    f2 = FindingSpec(
+        "2", claim="Models B and C predict p_im better than Model A "
+        "[{where}]", study=partial(_validation_study, names=("B", "C"), output="p_im"),
+        criterion=_better_criterion("p_im", ("B", "C"), "A", c.margin_pct, _model_label),
+        measure=partial(_validation_better, names=("B", "C"), output="p_im",
+                        margin_pct=c.margin_pct),
+        paper=_keys("validation", ("ftp",), ("B", "C"), ("p_im",)), **val)
+    f3 = replace(
+        f2, id="3", claim="Model C predicts x_egr better than Model A [{where}]",
+        study=partial(_validation_study, names=("C",), output="x_egr"),
+        criterion=_better_criterion("x_egr", ("C",), "A", c.margin_pct, _model_label),
+        measure=partial(_validation_better, names=("C",), output="x_egr",
+                        margin_pct=c.margin_pct),
+        paper=_keys("validation", ("ftp",), ("C",), ("x_egr",)))
+    fs = FindingSpec(
+        "S", "validation", "run cycles",
+        "The delayed structure predicts p_im and x_egr 1 s ahead better than the study's "
+        "first-order one, for every model [{where}]",
+        "— (the study identifies first-order models only)",
+        "mean 50-step-ahead |error| of each model's delayed structure below its first order's",
+        _structure_gain, fo_why, ("structure", "model", *H50_COLUMNS.values()),
+        columns_missing=fo_why, optional=("time_constant_p_im_s", "time_constant_x_egr_s"))
+    fr = FindingSpec(
+        "R", "validation", "run cycles",
+        "Every LPV model's free run stays in the physical range: x_egr in [-0.05, 1], "
+        "p_im in [0.8, 4] bar [{where}]", "— (not reported in the study)",
+        "min and max of each model's (and structure's) free-run prediction over the window",
+        _free_run_range, range_why, ("model", *FREE_RUN_COLUMNS), columns_missing=range_why,
+        optional=("structure",))
+    f4 = FindingSpec(
+        "4", claim=f"{{controller}} reaches the set-points within {c.t90_max_s:g} s with "
+        f"< {c.overshoot_max_pct:g} % overshoot", study=_tip_speed_study,
+        criterion=f"t90 <= {c.t90_max_s:g} s and overshoot < {c.overshoot_max_pct:g} % for "
+        "p_im and x_egr, tip-in and tip-out", measure=partial(_tip_speed, c=c),
+        paper=("tip_in_out.response_time_max_s", "tip_in_out.overshoot_max_pct"), **tip)
+    f5 = FindingSpec(
+        "5", over="study and run cycles", study_cycles=cl_cycles,
+        claim="MPC-B and MPC-C track p_im better than MPC-A [{where}]",
+        study=partial(_closed_loop_study, names=("mpc_B", "mpc_C"), output="p_im"),
+        criterion=_better_criterion("p_im", ("mpc_B", "mpc_C"), "mpc_A", c.margin_pct,
+                                    controller_label),
+        measure=partial(_better, key="controller", ref="mpc_A", names=("mpc_B", "mpc_C"),
+                        output="p_im", margin_pct=c.margin_pct, label=controller_label,
+                        what="closed-loop table"),
+        paper=_keys("closed_loop", cl_cycles, ("mpc_B", "mpc_C"), ("p_im",)),
+        criterion_if_absent=False, **cl)
+    # the study claims 6 for the WHTC only (over the FTP MPC-C equals MPC-A: 0 %)
+    f6 = FindingSpec(
+        "6", over="study cycles", study_cycles=("whtc",),
+        claim="MPC-C tracks x_egr best of the three MPCs [{where}]",
+        study=partial(_closed_loop_study, names=("mpc_C", "mpc_B"), output="x_egr"),
+        criterion="MPC-C has the lowest mean |e_x_egr| of MPC-A, -B, -C",
+        measure=_mpc_c_best_x_egr,
+        paper=_keys("closed_loop", ("whtc",), ("mpc_C", "mpc_B"), ("x_egr",)), **cl)
+    f7 = FindingSpec(
+        "7", over="study and run cycles", study_cycles=cl_cycles,
+        claim="Feed-forward only tracks much worse than MPC-A [{where}]", study=_ff_only_study,
+        criterion=f"FF only: both mean |e_p_im| and mean |e_x_egr| >= {c.much_worse_pct:g} % "
+        "above MPC-A's", measure=partial(_ff_only_much_worse, much_worse_pct=c.much_worse_pct),
+        paper=_keys("closed_loop", cl_cycles, ("ff_only",), ("p_im", "x_egr")), **cl)
+    f8 = FindingSpec(
+        "8", claim="{controller} tracks the set-points with no steady-state error",
+        study="no steady-state errors (Sec. V.B)",
+        criterion=f"|steady-state error| <= {c.sse_tol_pct:g} % of the step, p_im and x_egr, "
+        "tip-in and -out", measure=partial(_tip_steady_state, c=c), **tip)
+    ff = FindingSpec(
+        "F", over="run cycles",
+        claim="Model C's fuel term (measured fuel change) improves MPC-C [{where}]",
+        study="not in the study (its LPV form leaves the fuel column inert)",
+        criterion="MPC-C's mean |e_p_im| and mean |e_x_egr| below MPC-C (no fuel term)'s",
+        measure=_fuel_term, **cl)
+    solve = dict(cl, columns=("controller", *SOLVE_COLUMNS), columns_missing=_NO_SOLVE_TIMES,
+                 optional=("n_samples",))
+    c1 = FindingSpec(
+        "C1", over="run cycles",
+        claim=f"Every MPC step fits in the {period:g} ms control period [{{where}}]",
+        study=lambda case, ref: f"{period:g} ms sampling and control period "
+        f"({ref['control_period_ms'].where}); the study reports no solve times (MPCTools, "
+        "offline)", criterion=f"max controller step time < {period:g} ms for every MPC",
+        measure=partial(_step_times, period_ms=period), paper=("control_period_ms",), **solve)
+    c2 = FindingSpec(
+        "C2", over="run cycles", claim="No QP failures (fallback steps) [{where}]", study="—",
+        criterion="qp_failures == 0 for every MPC", measure=_qp_failures, **solve)
+    pi = FindingSpec(
+        "PI", over="run cycles",
+        claim="Every MPC tracks p_im and x_egr better than the production-style PI [{where}]",
+        study="— (the study has no PI baseline)",
+        criterion="mean |e_p_im| and mean |e_x_egr| of each MPC below the PI's",
+        measure=_pi_baseline, **cl)
+    return ((f1,), (f2,), (f3,), (fs,), (fr,), (f4,), (f5,), (f6,), (f7,), (f8,), (ff,),
+            (c1, c2), (pi,))
+
+
+# ---------------------------------------------------------------------------------------------
+# the loop
+# ---------------------------------------------------------------------------------------------
+
+
+def _by_structure(case: Case) -> list[Case]:
+    """A validation table's blocks per model structure, in table order (the case itself if it
+    has no structure column)."""
+    t = case.table
+    if t is None or "structure" not in t.columns:
+        return [case]
+    return [replace(case, table=t[t.structure == st], structure=st) for st in t.structure.unique()]
+
+
+def cases(spec: FindingSpec, artefact) -> list[Case]:
+    """The cases ``spec`` is evaluated over; ``artefact`` is a table or {cycle: table}."""
+    if spec.over == "once":
+        return [Case(artefact)]
+    if spec.over == "mpcs":
+        return [Case(artefact, controller=m) for m in MPCS]
+    tables: Mapping[str, pd.DataFrame | None] = artefact
+    cycles = {"run cycles": sorted(tables), "study cycles": list(spec.study_cycles),
+              "study and run cycles": sorted(set(spec.study_cycles) | set(tables))}[spec.over]
+    out = [Case(tables.get(cy), cycle=cy, run_cycles=tuple(tables)) for cy in cycles]
+    return [s for cs in out for s in _by_structure(cs)] if spec.by_structure else out
+
+
+def _evaluate_one(spec: FindingSpec, case: Case) -> list[Finding]:
+    """The spec's Finding row(s) for one case."""
+    claim = spec.claim.format(where=case.where, controller=controller_label(case.controller))
+    study = spec.study if isinstance(spec.study, str) else \
+        spec.study(case, {k: PAPER[k] for k in spec.paper})
+    if not case.in_run:
+        reason = _missing_cycle_reason(case.cycle, case.run_cycles)
+        outcomes = [_untested(reason)]
+        criterion = spec.criterion if spec.criterion_if_absent else ""
+    elif case.table is None:
+        outcomes, criterion = [_untested(spec.missing.format(cycle=case.cycle))], spec.criterion
+    elif spec.columns_missing and not set(spec.columns) <= set(case.table.columns):
+        outcomes, criterion = [_untested(spec.columns_missing)], spec.criterion
+    else:
+        _require(case.table, spec.columns, spec.source.format(cycle=case.cycle))
+        outcomes, criterion = spec.measure(case.table, case), spec.criterion
+    if isinstance(outcomes, Outcome):
+        outcomes = [outcomes]
+    return [Finding(o.id or spec.id, f"{claim} [{o.detail}]" if o.detail else claim,
+                    o.study or study, o.this_run, o.holds, criterion, o.note) for o in outcomes]
+
+
+def evaluate(specs: Sequence[Sequence[FindingSpec]], artefacts: Mapping) -> list[Finding]:
+    """The one loop: every spec over its cases, in order. ``artefacts``: 'step', 'tip_in_out'
+    (tables or None) and 'validation', 'closed_loop' ({cycle: table or None})."""
+    out: list[Finding] = []
+    for group in specs:
+        for case in cases(group[0], artefacts[group[0].artefact]):
+            for spec in group:
+                out += _evaluate_one(spec, case)
+    return out
 
 
 def study_findings(step: pd.DataFrame | None, validation: Mapping[str, pd.DataFrame | None],
                    tip_in_out: pd.DataFrame | None,
                    closed_loop: Mapping[str, pd.DataFrame | None],
-                   period_ms: float = PERIOD_MS) -> list[Finding]:
-    """All findings in the study's order (1-8), then computational evidence and PI baseline.
+                   period_ms: float = PERIOD_MS, **criteria) -> list[Finding]:
+    """All findings in the study's order (1-8), then the ones beyond the study.
 
     ``validation`` and ``closed_loop`` map this run's cycle names to their tables (None when
     the file is missing); the study's cycles absent from them are reported as not tested.
+    ``criteria``: fields of :class:`Criteria` to change (``period_ms`` [ms] is the run's).
     """
-    tip = tip_in_out_findings(tip_in_out)
-    n4 = sum(f.id == "4" for f in tip)
-    closed = closed_loop_findings(closed_loop, period_ms=period_ms)
-    main = [f for f in closed if f.id in {"5", "6", "7"}]
-    rest = [f for f in closed if f.id not in {"5", "6", "7"}]
-    return (thermal_step_findings(step) + model_validation_findings(validation) + tip[:n4]
-            + main + tip[n4:] + rest)
+    specs = finding_specs(Criteria(period_ms=period_ms, **criteria))
+    return evaluate(specs, {"step": step, "validation": validation, "tip_in_out": tip_in_out,
+                            "closed_loop": closed_loop})
