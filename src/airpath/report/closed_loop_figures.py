@@ -1,4 +1,4 @@
-"""Figures of the closed-loop stage: cycle tracking (study Figs. 10-11) and tip-in/out (Fig. 9)."""
+"""Figures of the closed-loop stage: cycle tracking (study Figs. 11-12) and tip-in/out (Fig. 10)."""
 
 from __future__ import annotations
 

@@ -39,7 +39,7 @@ TABLE_CAPTIONS = (
                                 "MPC depends on and the range of each free run"),
     (r"closed_loop_(\w+)", "Closed-loop tracking, solve times and constraint violations over "
                            "the {0} (the study's Tables II/III)"),
-    (r"tip_in_out", "Fuel tip-in / tip-out at constant speed (the study's Fig. 9), with the "
+    (r"tip_in_out", "Fuel tip-in / tip-out at constant speed (the study's Fig. 10), with the "
                     "plant's response limit beside each controller"),
     (r"response_limits", "The plant's response limit: the best response any controller could "
                          "give with perfect knowledge, per calibration step and tip-in/out "
@@ -63,12 +63,12 @@ FIGURE_CAPTIONS = (
                                 "(the MPC's horizon), at a low-load and a high-load point"),
     (r"model_validation_(\w+)", "Open-loop validation of the LPV models over the {0} "
                                 "(the study's Fig. 6, there over the FTP)"),
-    (r"tuning_regions", "Calibration regions (the study's Fig. 7)"),
+    (r"tuning_regions", "Calibration regions (the study's Fig. 9)"),
     (r"tuning_example", "Automatic tuning example (the study's Fig. 8)"),
-    (r"tip_in_out", "Fuel tip-in / tip-out (the study's Fig. 9)"),
+    (r"tip_in_out", "Fuel tip-in / tip-out (the study's Fig. 10)"),
     (r"response_limits", "The plant's response limit: optimal open-loop responses with perfect "
                          "knowledge against the target"),
-    (r"closed_loop_(\w+)", "Closed-loop tracking over the {0} (the study's Figs. 10-11)"),
+    (r"closed_loop_(\w+)", "Closed-loop tracking over the {0} (the study's Figs. 11-12)"),
     (r"solve_times_(\w+)", "Controller step times over the {0} against the control period"),
     (r"robustness_(\w+)", "Robustness to plant and sensor error over the {0}"),
 )

@@ -1,4 +1,4 @@
-"""Figures of the calibration stage: the region map and the tuning example (study Figs. 7-8)."""
+"""Figures of the calibration stage: the region map (study Fig. 9), the tuning example (Fig. 8)."""
 
 from __future__ import annotations
 
