@@ -583,7 +583,7 @@ def finding_specs(c: Criteria | None = None) -> tuple[tuple[FindingSpec, ...], .
         "1", "step", "once",
         "With transient wall temperatures (Case II), p_im reacts much slower to an "
         "operating-point change than with steady-state ones (Case I)",
-        "qualitative: 'much slower' (Sec. II.C, Fig. 3); no number given",
+        "qualitative: 'much slower' (Sec. II.B, Fig. 3); no number given",
         f"t{int(c.fraction * 100)} of p_im (towards Case I's end-of-segment value): "
         f"Case II > {c.ratio_min:g} x Case I",
         partial(_thermal_steps, c=c),
