@@ -204,7 +204,7 @@ closed_loop:                   # the study's Section V
   window_s: [0, 600]           # the first 600 s of each cycle
   controllers: [mpc_A, mpc_B, mpc_C, mpc_C_fuel_off, ff_only, pi]   # mpc_C_fuel_off: Model C
                                # without the measured fuel term (the study's form; cycles only)
-  tip_in_out:                  # the study's Fig. 9: fuel tip-in and tip-out at 2000 rpm
+  tip_in_out:                  # the study's Fig. 10: fuel tip-in and tip-out at 2000 rpm
     speed_rpm: 2000
     fuel_low_mm3: 30
     fuel_high_mm3: 60

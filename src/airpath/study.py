@@ -33,7 +33,8 @@ class ControllerSpec:
 
     name: str
     family: str
-    label: str
+    label: str       # figures' legends
+    short: str       # the report's text
     color: str
     model: str | None = None
     fuel_disturbance: bool = True
@@ -51,16 +52,20 @@ MODELS = {
 }
 
 CONTROLLERS = {
-    "mpc_A": ControllerSpec("mpc_A", "mpc", "MPC-A", "tab:blue", model="A"),
-    "mpc_B": ControllerSpec("mpc_B", "mpc", "MPC-B", "tab:orange", model="B"),
-    "mpc_C": ControllerSpec("mpc_C", "mpc", "MPC-C", "tab:green", model="C"),
+    "mpc_A": ControllerSpec("mpc_A", "mpc", "MPC-A", "MPC-A", "tab:blue", model="A"),
+    "mpc_B": ControllerSpec("mpc_B", "mpc", "MPC-B", "MPC-B", "tab:orange", model="B"),
+    "mpc_C": ControllerSpec("mpc_C", "mpc", "MPC-C", "MPC-C", "tab:green", model="C"),
     # Model C without its measured fuel term: answers one question (what the term does), so it
     # runs the cycles only
-    "mpc_C_fuel_off": ControllerSpec("mpc_C_fuel_off", "mpc", "MPC-C (no fuel term)", "tab:cyan",
-                                     model="C", fuel_disturbance=False, in_robustness=False),
-    "ff_only": ControllerSpec("ff_only", "ff", "FF only", "tab:gray"),
-    "pi": ControllerSpec("pi", "pi", "PI (production-style)", "tab:purple"),
+    "mpc_C_fuel_off": ControllerSpec("mpc_C_fuel_off", "mpc", "MPC-C (no fuel term)",
+                                     "MPC-C (no fuel term)", "tab:cyan", model="C",
+                                     fuel_disturbance=False, in_robustness=False),
+    "ff_only": ControllerSpec("ff_only", "ff", "FF only", "FF only", "tab:gray"),
+    "pi": ControllerSpec("pi", "pi", "PI (production-style)", "PI", "tab:purple"),
 }
+# The study's three MPCs (Section V), one per model.
+STUDY_MPCS = tuple(c.name for c in CONTROLLERS.values()
+                   if c.family == "mpc" and c.fuel_disturbance)
 
 # The study's calibration regions (Fig. 9): speed x fuel x EGR classes with one weight set
 # each; short labels (speed/fuel/EGR class, L = low, H = high) for file names and columns.

@@ -29,6 +29,7 @@ from airpath.report.paper_reference import (
     paper_cycles,
     paper_value,
 )
+from airpath.study import CONTROLLERS, MODELS, STUDY_MPCS
 
 #: Why a cycle of the study may be missing from this project.
 MISSING_CYCLE_REASON = {
@@ -36,7 +37,7 @@ MISSING_CYCLE_REASON = {
            "so no FTP results exist",
 }
 PERIOD_MS = paper_value("control_period_ms")   # the study's sampling and control period
-MPCS = ("mpc_A", "mpc_B", "mpc_C")
+MPCS = STUDY_MPCS
 
 # Columns each artefact must have for the findings that read it.
 STEP_COLUMNS = ("t_s", "case", "fuel_mm3", "speed_rpm", "u_egr_pct", "u_vgt_pct", "p_im_bar")
@@ -161,16 +162,12 @@ class FindingSpec:
 
 
 def controller_label(name: str) -> str:
-    """'mpc_A' -> 'MPC-A', 'ff_only' -> 'FF only', 'pi' -> 'PI'."""
-    if name.endswith("_fuel_off"):
-        return f"MPC-{name[4]} (no fuel term)"
-    if name.startswith("mpc_"):
-        return f"MPC-{name[4:]}"
-    return {"ff_only": "FF only", "pi": "PI"}.get(name, name)
+    """'mpc_A' -> 'MPC-A', 'ff_only' -> 'FF only', 'pi' -> 'PI' (the study's short names)."""
+    return CONTROLLERS[name].short if name in CONTROLLERS else name
 
 
 def _model_label(name: str) -> str:
-    return f"Model {name}"
+    return MODELS[name].label if name in MODELS else f"Model {name}"
 
 
 def _pct(v: float) -> str:
