@@ -28,14 +28,13 @@ def main() -> None:
     from airpath.closed_loop import run_closed_loop
     from airpath.control.base import FeedForwardOnly
     from airpath.control.mpc_controller import RegionScheduledMPC
-    from airpath.engine.cycles import denormalise, load_cycle, resample
-    from airpath.engine.torque import cycle_trajectory
+    from airpath.cycles.trajectory import cycle_trajectory
     from airpath.mpc import MPCConfig, MPCWeights
 
     params, maps, lpv, _ = maps_and_lpv(args.results)
-    curve = maps.full_load_curve(800.0, 3000.0)
-    den = denormalise(load_cycle(ROOT / "resources/cycles/whtc.csv", "whtc"), curve)
-    traj = cycle_trajectory(maps, resample(den, 0.02, t_start_s=1, t_end_s=601))
+    traj = cycle_trajectory(ROOT / "resources/cycles/whtc.csv", "whtc", maps,
+                            idle_speed_rpm=800.0, governor_cutoff_rpm=3000.0, dt_s=0.02,
+                            t_start_s=1, t_end_s=601).table
     w = MPCWeights(q_p_im=10.0, q_x_egr=100.0, r_egr=0.1, r_vgt=0.1)
     run_closed_loop(params, traj.iloc[:100], FeedForwardOnly())  # compile / load caches
     times = {"mpc": [], "ff_only": []}

@@ -67,8 +67,9 @@ cycles:                        # name -> normalized table (time_s,speed_pct,torq
   #   regulation: ftp
 
 cycle_options:
-  motoring: minus_40pct        # minus_40pct | idle_to_n_hi (motoring torque; the fuel of
-                               # overrun and motoring points is the grid's lowest fuel)
+  motoring: minus_40pct        # motoring torque -40 % of full load, the only rule (the engine
+                               # model has no motoring curve); the fuel of overrun and
+                               # motoring points is the grid's lowest fuel
 
 excitation:                    # random steps around each point's steady state, 20 ms samples
   duration_s: 60               # per point and split (train, val)

@@ -1,4 +1,4 @@
-"""Tests of airpath.engine.cycles: WHTC fingerprints, characteristic speeds, denormalisation,
+"""Tests of airpath.cycles: WHTC fingerprints, characteristic speeds, denormalisation,
 motoring rules, input validation, resampling.
 
 Expected values are computed here independently of the module: by hand (closed forms on
@@ -7,16 +7,43 @@ piecewise-linear curves) or by brute force on a dense grid.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from pathlib import Path
 
+import jsonschema
 import numpy as np
+import pandas as pd
 import pytest
+import yaml
 
-from airpath.engine import cycles as cy
+from airpath.cycles.full_load import (
+    FullLoadCurve,
+    ftp_max_test_speed,
+    full_load_curve_from_maps,
+    whtc_characteristic_speeds,
+)
+from airpath.cycles.regulations import (
+    MOTORING_RULES,
+    REGULATIONS,
+    DenormalisedCycle,
+    denormalise,
+    denormalise_ftp,
+    denormalise_whtc,
+    ftp_speed_rpm,
+    get_regulation,
+    load_cycle,
+    motoring_torque_nm,
+    whtc_speed_rpm,
+)
+from airpath.cycles.resample import resample
+from airpath.cycles.table import HEADER, NormalisedCycle, read_cycle_table
+from airpath.cycles.trajectory import cycle_trajectory
+from airpath.engine.torque import OperatingMaps
 from airpath.errors import InputError
 
-WHTC_CSV = Path(__file__).parents[1] / "resources" / "cycles" / "whtc.csv"
+ROOT = Path(__file__).parents[1]
+WHTC_CSV = ROOT / "resources" / "cycles" / "whtc.csv"
 WHTC_SHA256 = "2becdcd9fa52a77a976dfb357ba6aaaf1705348aba1750c95c6ad2d062e99298"
 FT_LB_NM = 1.3558179483314004  # 1 ft*lbf in N m
 
@@ -26,7 +53,7 @@ FT_LB_NM = 1.3558179483314004  # 1 ft*lbf in N m
 # ---------------------------------------------------------------------------------------------
 
 
-def _write(path: Path, lines: list[str], *, header: str | None = cy.HEADER, newline: str = "\n",
+def _write(path: Path, lines: list[str], *, header: str | None = HEADER, newline: str = "\n",
            prefix: bytes = b"") -> Path:
     body = ([header] if header is not None else []) + lines
     path.write_bytes(prefix + (newline.join(body) + newline).encode())
@@ -44,19 +71,19 @@ def _rows(n: int, special: dict[int, tuple[str, str]] | None = None) -> list[str
 
 
 @pytest.fixture(scope="module")
-def whtc() -> cy.NormalisedCycle:
-    return cy.load_cycle(WHTC_CSV, "whtc")
+def whtc() -> NormalisedCycle:
+    return load_cycle(WHTC_CSV, "whtc")
 
 
-def plateau_curve(n_idle: float = 600.0, **kw) -> cy.FullLoadCurve:
+def plateau_curve(n_idle: float = 600.0, **kw) -> FullLoadCurve:
     """1000 N m from 600 to 1500 rpm, then linearly down to 0 at 2500 rpm."""
-    return cy.FullLoadCurve(np.array([600.0, 1500.0, 2500.0]), np.array([1000.0, 1000.0, 0.0]),
+    return FullLoadCurve(np.array([600.0, 1500.0, 2500.0]), np.array([1000.0, 1000.0, 0.0]),
                             n_idle, **kw)
 
 
-def steep_curve() -> cy.FullLoadCurve:
+def steep_curve() -> FullLoadCurve:
     """1000 N m from 600 to 1800 rpm, then linearly down to 0 at 2100 rpm (governor)."""
-    return cy.FullLoadCurve(np.array([600.0, 1800.0, 2100.0]), np.array([1000.0, 1000.0, 0.0]),
+    return FullLoadCurve(np.array([600.0, 1800.0, 2100.0]), np.array([1000.0, 1000.0, 0.0]),
                             600.0)
 
 
@@ -124,7 +151,7 @@ def test_whtc_first_last_and_extreme_rows(whtc):
 @pytest.mark.parametrize("n_idle", [600.0, 700.0])
 def test_whtc_speeds_piecewise_linear_by_hand(n_idle):
     # P = k n below 1500 rpm, P = k n (2500 - n)/1000 above: P_max = 1500 k at 1500 rpm.
-    sp = cy.whtc_characteristic_speeds(plateau_curve(n_idle))
+    sp = whtc_characteristic_speeds(plateau_curve(n_idle))
     assert sp["n_pmax_rpm"] == pytest.approx(1500.0, abs=1e-6)
     assert sp["p_max_kw"] == pytest.approx(1000.0 * 1500.0 * 2 * np.pi / 60 / 1e3, rel=1e-12)
     assert sp["n_lo_rpm"] == pytest.approx(0.55 * 1500.0, abs=1e-6)  # 825 rpm, plateau side
@@ -147,7 +174,7 @@ def test_whtc_speeds_constant_power_curve():
     n_cp = np.arange(1200.0, 2000.0 + 1, 10.0)
     speed = np.r_[600.0, n_cp, 2400.0]
     torque = np.r_[p_w / w(1200.0), p_w / w(n_cp), 0.0]
-    sp = cy.whtc_characteristic_speeds(cy.FullLoadCurve(speed, torque, 600.0))
+    sp = whtc_characteristic_speeds(FullLoadCurve(speed, torque, 600.0))
     # Chords of T = P/w lie slightly above it (1/n convex): between mapping points n1, n2 the
     # power exceeds P by up to (n2 - n1)^2 / (4 n1 n2) = 1.7e-5 relative at 1200 rpm.
     assert sp["p_max_kw"] == pytest.approx(200.0, rel=2e-5)
@@ -179,7 +206,7 @@ def _brute_force_ftp(curve_t, n_lo, n_hi, current=True):
 @pytest.mark.parametrize("edition", ["current", "legacy"])
 def test_ftp_max_test_speed_against_brute_force(edition):
     curve = steep_curve()
-    res = cy.ftp_max_test_speed(curve, edition)
+    res = ftp_max_test_speed(curve, edition)
     f_npmax, f_ntest = _brute_force_ftp(curve.torque_max, 600.0, 2100.0, edition == "current")
     assert res["f_npmax_rpm"] == pytest.approx(f_npmax, abs=0.01)
     assert res["f_ntest_rpm"] == pytest.approx(f_ntest, abs=0.01)
@@ -195,25 +222,25 @@ def test_ftp_max_test_speed_against_brute_force(edition):
 def test_ftp_max_test_speed_single_crossing_uses_speed_of_maximum():
     # Slow torque drop: the sum of squares still rises at the end of the map (2500 rpm), so
     # 98 % of its maximum is crossed only once -> f_ntest is the speed of the maximum itself.
-    res = cy.ftp_max_test_speed(plateau_curve())
+    res = ftp_max_test_speed(plateau_curve())
     assert res["f_ntest_rpm"] == pytest.approx(2500.0, abs=1e-6)
 
 
 def test_ftp_unknown_edition():
     with pytest.raises(InputError) as e:
-        cy.ftp_max_test_speed(steep_curve(), "1999")
+        ftp_max_test_speed(steep_curve(), "1999")
     assert e.value.field == "edition"
 
 
 def test_curve_not_covering_characteristic_speeds():
     # Map ends at 1700 rpm where power is still ~ 80 % of P_max: n_hi lies beyond the map.
-    short = cy.FullLoadCurve([600.0, 1500.0, 1700.0], [1000.0, 1000.0, 700.0], 600.0)
+    short = FullLoadCurve([600.0, 1500.0, 1700.0], [1000.0, 1000.0, 700.0], 600.0)
     with pytest.raises(InputError, match="n_hi"):
-        cy.whtc_characteristic_speeds(short)
+        whtc_characteristic_speeds(short)
     # Map starts at 1000 rpm, already above 55 % of P_max: n_lo lies below the map.
-    late = cy.FullLoadCurve([1000.0, 1500.0, 2500.0], [1000.0, 1000.0, 0.0], 1000.0)
+    late = FullLoadCurve([1000.0, 1500.0, 2500.0], [1000.0, 1000.0, 0.0], 1000.0)
     with pytest.raises(InputError, match="n_lo"):
-        cy.whtc_characteristic_speeds(late)
+        whtc_characteristic_speeds(late)
 
 
 @pytest.mark.parametrize(
@@ -235,7 +262,7 @@ def test_curve_not_covering_characteristic_speeds():
 )
 def test_full_load_curve_validation(kwargs, field):
     with pytest.raises(InputError) as e:
-        cy.FullLoadCurve(**kwargs)
+        FullLoadCurve(**kwargs)
     assert e.value.field == field
 
 
@@ -246,23 +273,23 @@ def test_full_load_curve_validation(kwargs, field):
 
 def test_whtc_speed_formula_by_hand():
     # span = 0.45*1000 + 0.45*1300 + 0.10*2200 - 600 = 655 rpm; * 2.0327 = 1331.4185 rpm
-    n = cy.whtc_speed_rpm([0.0, 50.0, 100.0], 600.0, 1000.0, 1300.0, 2200.0)
+    n = whtc_speed_rpm([0.0, 50.0, 100.0], 600.0, 1000.0, 1300.0, 2200.0)
     np.testing.assert_allclose(n, [600.0, 1265.70925, 1931.4185], rtol=0, atol=1e-9)
 
 
 def test_ftp_speed_formula_regulation_examples():
     # 40 CFR 1065.610: 85 %, f_ntest 2364, f_nidle 650 -> 2107 r/min.
-    assert round(float(cy.ftp_speed_rpm(85.0, 2364.0, 650.0))) == 2107
+    assert round(float(ftp_speed_rpm(85.0, 2364.0, 650.0))) == 2107
     # 40 CFR 86.1333: f_ntest 3800, idle 600 -> 1829 rpm (SOURCES gives the result, not the
     # percentage: 38.4 % is the value that gives 1828.8 rpm).
-    assert float(cy.ftp_speed_rpm(38.4, 3800.0, 600.0)) == pytest.approx(1828.8, abs=1e-9)
-    assert float(cy.ftp_speed_rpm(0.0, 3800.0, 600.0)) == 600.0
+    assert float(ftp_speed_rpm(38.4, 3800.0, 600.0)) == pytest.approx(1828.8, abs=1e-9)
+    assert float(ftp_speed_rpm(0.0, 3800.0, 600.0)) == 600.0
 
 
 def test_denormalise_whtc_end_to_end(whtc):
     curve = plateau_curve()
-    den = cy.denormalise(whtc, curve)
-    sp = cy.whtc_characteristic_speeds(curve)
+    den = denormalise(whtc, curve)
+    sp = whtc_characteristic_speeds(curve)
     assert den.speeds == sp
     tab = den.table
     assert list(tab.columns) == ["t_s", "speed_rpm", "torque_nm", "motoring"]
@@ -288,7 +315,7 @@ def test_denormalise_whtc_end_to_end(whtc):
 
 
 def test_denormalised_metadata_round_trips(whtc):
-    den = cy.denormalise(whtc, plateau_curve())
+    den = denormalise(whtc, plateau_curve())
     meta = den.metadata()
     assert all(isinstance(k, str) and isinstance(v, str) for k, v in meta.items())
     assert meta["cycle_regulation"] == "whtc" and meta["cycle_sha256"] == WHTC_SHA256
@@ -308,17 +335,17 @@ def _ftp_table(tmp_path: Path) -> Path:
 
 
 def test_denormalise_ftp_declared_test_speed_examples(tmp_path):
-    cyc = cy.load_cycle(_ftp_table(tmp_path), "ftp")
+    cyc = load_cycle(_ftp_table(tmp_path), "ftp")
     assert len(cyc) == 1200 and cyc.regulation == "ftp"
     # 1065.610 example: f_ntest 2364, f_nidle 650 -> 85 % gives 2107 r/min.
-    flat = cy.FullLoadCurve([650.0, 2500.0], [800.0, 800.0], 650.0)
-    tab = cy.denormalise(cyc, flat, f_ntest_rpm=2364.0).table
+    flat = FullLoadCurve([650.0, 2500.0], [800.0, 800.0], 650.0)
+    tab = denormalise(cyc, flat, f_ntest_rpm=2364.0).table
     assert round(tab["speed_rpm"].iloc[9]) == 2107
     assert tab["torque_nm"].iloc[9] == pytest.approx(400.0, abs=1e-9)
     # 86.1333 example: 3800 / 600 rpm, 358 ft*lb available, 82 % -> 294 ft*lb at 1829 rpm.
     t358 = 358.0 * FT_LB_NM
-    flat = cy.FullLoadCurve([600.0, 4000.0], [t358, t358], 600.0)
-    den = cy.denormalise(cyc, flat, f_ntest_rpm=3800.0)
+    flat = FullLoadCurve([600.0, 4000.0], [t358, t358], 600.0)
+    den = denormalise(cyc, flat, f_ntest_rpm=3800.0)
     assert den.speeds["f_ntest_rpm"] == 3800.0 and den.speeds["f_nidle_rpm"] == 600.0
     tab = den.table
     assert round(tab["speed_rpm"].iloc[10]) == 1829
@@ -331,23 +358,23 @@ def test_denormalise_ftp_declared_test_speed_examples(tmp_path):
 
 
 def test_denormalise_ftp_measured_test_speed(tmp_path):
-    cyc = cy.load_cycle(_ftp_table(tmp_path), "ftp")
+    cyc = load_cycle(_ftp_table(tmp_path), "ftp")
     curve = steep_curve()
-    den = cy.denormalise(cyc, curve)
-    f_ntest = cy.ftp_max_test_speed(curve)["f_ntest_rpm"]
+    den = denormalise(cyc, curve)
+    f_ntest = ftp_max_test_speed(curve)["f_ntest_rpm"]
     assert den.speeds["f_ntest_rpm"] == f_ntest
     tab = den.table
     assert tab["speed_rpm"].iloc[11] == pytest.approx(f_ntest, abs=1e-9)  # 100 % speed
     assert tab["torque_nm"].iloc[11] == pytest.approx(curve.torque_max(f_ntest), abs=1e-9)
-    legacy = cy.denormalise(cyc, curve, edition="legacy")
-    assert legacy.speeds["f_ntest_rpm"] == cy.ftp_max_test_speed(curve, "legacy")["f_ntest_rpm"]
+    legacy = denormalise(cyc, curve, edition="legacy")
+    assert legacy.speeds["f_ntest_rpm"] == ftp_max_test_speed(curve, "legacy")["f_ntest_rpm"]
 
 
 def test_cycle_beyond_mapped_speed_is_refused(tmp_path):
-    cyc = cy.load_cycle(_ftp_table(tmp_path), "ftp")
-    flat = cy.FullLoadCurve([600.0, 3000.0], [500.0, 500.0], 600.0)
+    cyc = load_cycle(_ftp_table(tmp_path), "ftp")
+    flat = FullLoadCurve([600.0, 3000.0], [500.0, 500.0], 600.0)
     with pytest.raises(InputError) as e:
-        cy.denormalise(cyc, flat, f_ntest_rpm=3800.0)  # 100 % -> 3800 rpm > 3000 rpm mapped
+        denormalise(cyc, flat, f_ntest_rpm=3800.0)  # 100 % -> 3800 rpm > 3000 rpm mapped
     assert e.value.field == "speed_rpm" and "time_s 10" in str(e.value)  # 85 % -> 3320 rpm
 
 
@@ -356,7 +383,7 @@ def test_cycle_beyond_mapped_speed_is_refused(tmp_path):
 # ---------------------------------------------------------------------------------------------
 
 
-def _motoring_curve() -> cy.FullLoadCurve:
+def _motoring_curve() -> FullLoadCurve:
     # Deliberately curved motoring map so that the three rules give different torques.
     return plateau_curve(motoring_speed_rpm=[600.0, 1200.0, 2500.0],
                          motoring_torque_nm=[-40.0, -100.0, -160.0])
@@ -365,44 +392,44 @@ def _motoring_curve() -> cy.FullLoadCurve:
 def test_motoring_rules_values():
     curve = _motoring_curve()
     n = np.array([600.0, 900.0, 1800.0])
-    np.testing.assert_allclose(cy.motoring_torque_nm(n, curve, "minus_40pct"),
+    np.testing.assert_allclose(motoring_torque_nm(n, curve, "minus_40pct"),
                                -0.4 * np.array([1000.0, 1000.0, 700.0]), atol=1e-12)
-    np.testing.assert_allclose(cy.motoring_torque_nm(n, curve, "motoring_curve"),
+    np.testing.assert_allclose(motoring_torque_nm(n, curve, "motoring_curve"),
                                [-40.0, -70.0, -100.0 - 60.0 * 600.0 / 1300.0], atol=1e-12)
     n_hi = 2000.0
     m_hi = -100.0 - 60.0 * 800.0 / 1300.0
     expected = -40.0 + (m_hi + 40.0) * (n - 600.0) / (n_hi - 600.0)
-    np.testing.assert_allclose(cy.motoring_torque_nm(n, curve, "idle_to_n_hi", n_hi), expected,
+    np.testing.assert_allclose(motoring_torque_nm(n, curve, "idle_to_n_hi", n_hi), expected,
                                atol=1e-12)
 
 
-@pytest.mark.parametrize("rule", cy.MOTORING_RULES)
+@pytest.mark.parametrize("rule", MOTORING_RULES)
 def test_motoring_rules_in_whtc_denormalisation(whtc, rule):
     curve = _motoring_curve()
-    den = cy.denormalise(whtc, curve, motoring=rule)
+    den = denormalise(whtc, curve, motoring=rule)
     tab = den.table
     mot = tab["motoring"].to_numpy()
     n = tab["speed_rpm"].to_numpy()[mot]
-    expected = cy.motoring_torque_nm(n, curve, rule, den.speeds["n_hi_rpm"])
+    expected = motoring_torque_nm(n, curve, rule, den.speeds["n_hi_rpm"])
     np.testing.assert_array_equal(tab["torque_nm"].to_numpy()[mot], expected)
     assert den.motoring_rule == rule and np.all(expected < 0)
     # non-motoring points do not depend on the rule
-    ref = cy.denormalise(whtc, curve).table
+    ref = denormalise(whtc, curve).table
     np.testing.assert_array_equal(tab["torque_nm"].to_numpy()[~mot],
                                   ref["torque_nm"].to_numpy()[~mot])
 
 
 def test_motoring_rule_errors(whtc):
     with pytest.raises(InputError) as e:
-        cy.denormalise(whtc, plateau_curve(), motoring="zero")
+        denormalise(whtc, plateau_curve(), motoring="zero")
     assert e.value.field == "motoring"
     for rule in ("motoring_curve", "idle_to_n_hi"):
         with pytest.raises(InputError) as e:
-            cy.denormalise(whtc, plateau_curve(), motoring=rule)
+            denormalise(whtc, plateau_curve(), motoring=rule)
         assert e.value.field == "motoring_torque_nm"
     short = plateau_curve(motoring_speed_rpm=[600.0, 1000.0], motoring_torque_nm=[-40.0, -80.0])
     with pytest.raises(InputError) as e:
-        cy.denormalise(whtc, short, motoring="motoring_curve")
+        denormalise(whtc, short, motoring="motoring_curve")
     assert e.value.field == "motoring_speed_rpm"
 
 
@@ -424,7 +451,7 @@ BAD_FILES = {
     "wrong_header": (_OK, dict(header="time,speed,torque"), "header"),
     "header_case": (_OK, dict(header="Time_s,speed_pct,torque_pct"), "header"),
     "missing_header": (_OK, dict(header=None), "header"),
-    "header_stray_column": (_OK, dict(header=cy.HEADER + ",extra"), "header"),
+    "header_stray_column": (_OK, dict(header=HEADER + ",extra"), "header"),
     "bom": (_OK, dict(prefix=b"\xef\xbb\xbf"), "<encoding>"),
     "crlf": (_OK, dict(newline="\r\n"), "line 1"),
     "stray_column": (_with(17, "17,10.0,20.0,5"), {}, "column 4 row 17"),
@@ -466,7 +493,7 @@ def test_bad_cycle_file_raises_input_error_naming_file_and_field(tmp_path, case)
     else:
         _write(path, lines, **opts)
     with pytest.raises(InputError) as e:
-        cy.load_cycle(path, "whtc")
+        load_cycle(path, "whtc")
     err = e.value
     assert err.source == str(path) and str(path) in str(err)
     assert field in err.field, (case, err.field, str(err))
@@ -476,52 +503,63 @@ def test_bad_cycle_file_raises_input_error_naming_file_and_field(tmp_path, case)
 def test_bad_file_messages_are_specific(tmp_path):
     gap = _write(tmp_path / "gap.csv", BAD_FILES["gap"][0])
     with pytest.raises(InputError, match=r"time_s 100\.\.100 missing"):
-        cy.load_cycle(gap, "whtc")
+        load_cycle(gap, "whtc")
     dup = _write(tmp_path / "dup.csv", BAD_FILES["duplicate_time"][0])
     with pytest.raises(InputError, match="time_s 100 is duplicated"):
-        cy.load_cycle(dup, "whtc")
+        load_cycle(dup, "whtc")
     bom = _write(tmp_path / "bom.csv", _OK, prefix=b"\xef\xbb\xbf")
     with pytest.raises(InputError, match="BOM"):
-        cy.load_cycle(bom, "whtc")
+        load_cycle(bom, "whtc")
     short = _write(tmp_path / "short.csv", _OK[:1799])
     with pytest.raises(InputError, match="1800 data rows for regulation 'whtc'"):
-        cy.load_cycle(short, "whtc")
+        load_cycle(short, "whtc")
     # the time of the offending row is named too
     bad = _write(tmp_path / "bad.csv", _with(17, "17,x,20.0"))
     with pytest.raises(InputError, match=r"speed_pct row 17 \(line 18, time_s 17\)"):
-        cy.load_cycle(bad, "whtc")
+        load_cycle(bad, "whtc")
 
 
 def test_missing_file(tmp_path):
     with pytest.raises(InputError) as e:
-        cy.load_cycle(tmp_path / "nope.csv", "whtc")
+        load_cycle(tmp_path / "nope.csv", "whtc")
     assert e.value.field == "<file>" and "nope.csv" in str(e.value)
 
 
 def test_lengths_follow_the_regulation(tmp_path):
     whtc_like = _write(tmp_path / "w.csv", _rows(1800))
     ftp_like = _write(tmp_path / "f.csv", _rows(1200))
-    assert len(cy.load_cycle(whtc_like, "WHTC")) == 1800
-    assert len(cy.load_cycle(ftp_like, "ftp")) == 1200
+    assert len(load_cycle(whtc_like, "WHTC")) == 1800
+    assert len(load_cycle(ftp_like, "ftp")) == 1200
     with pytest.raises(InputError, match="1200 data rows for regulation 'ftp'"):
-        cy.load_cycle(whtc_like, "ftp")
+        load_cycle(whtc_like, "ftp")
     with pytest.raises(InputError, match="1800 data rows"):
-        cy.load_cycle(ftp_like, "whtc")
+        load_cycle(ftp_like, "whtc")
 
 
-def test_registry(tmp_path, monkeypatch):
-    assert {"whtc", "ftp"} <= set(cy.REGULATIONS)
-    assert cy.get_regulation("whtc").n_rows == 1800 and cy.get_regulation("ftp").n_rows == 1200
+def test_regulations_are_the_two_built_ins_and_read_only(tmp_path):
+    assert set(REGULATIONS) == {"whtc", "ftp"}
+    assert get_regulation("whtc").n_rows == 1800 and get_regulation(" FTP ").n_rows == 1200
+    assert get_regulation("whtc").denormalise is denormalise_whtc
+    assert get_regulation("ftp").denormalise is denormalise_ftp
+    with pytest.raises(TypeError):
+        REGULATIONS["mini"] = get_regulation("ftp")  # no registration at run time
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        get_regulation("whtc").n_rows = 30
+
+
+def test_unknown_regulation_names_the_file_and_the_field(tmp_path):
     with pytest.raises(InputError) as e:
-        cy.load_cycle(WHTC_CSV, "nedc")
-    assert e.value.field == "regulation"
-    with pytest.raises(InputError):
-        cy.register_regulation(cy.get_regulation("whtc"))  # no silent overwrite
-    # A user-registered regulation: its own length, its own denormaliser.
-    monkeypatch.setattr(cy, "REGULATIONS", dict(cy.REGULATIONS))
-    cy.register_regulation(cy.Regulation("mini", 30, "test cycle", cy.denormalise_ftp))
-    cyc = cy.load_cycle(_write(tmp_path / "mini.csv", _rows(30)), "mini")
-    den = cy.denormalise(cyc, steep_curve(), f_ntest_rpm=2000.0)
+        load_cycle(WHTC_CSV, "nedc")
+    assert e.value.field == "regulation" and e.value.source == str(WHTC_CSV)
+    assert "['ftp', 'whtc']" in str(e.value) and "'nedc'" in str(e.value)
+    # A table read for a regulation that does not exist cannot be denormalised either ...
+    mini = _write(tmp_path / "mini.csv", _rows(30))
+    with pytest.raises(InputError) as e:
+        denormalise(read_cycle_table(mini, regulation="mini"), steep_curve())
+    assert e.value.field == "regulation" and e.value.source == str(mini)
+    # ... but the FTP denormaliser itself takes a table of any length.
+    den = denormalise_ftp(read_cycle_table(mini, regulation="mini"), steep_curve(),
+                          f_ntest_rpm=2000.0)
     assert den.regulation == "mini" and len(den.table) == 30
     assert den.table["speed_rpm"].iloc[0] == pytest.approx(0.1 * 1400.0 + 600.0)
 
@@ -532,12 +570,12 @@ def test_registry(tmp_path, monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def whtc_den(whtc) -> cy.DenormalisedCycle:
-    return cy.denormalise(whtc, plateau_curve())
+def whtc_den(whtc) -> DenormalisedCycle:
+    return denormalise(whtc, plateau_curve())
 
 
 def test_resample_keeps_1hz_points_exactly(whtc_den):
-    tr = cy.resample(whtc_den, dt_s=0.02)
+    tr = resample(whtc_den, dt_s=0.02)
     assert len(tr) == 1800 * 50
     assert tr["t_s"].iloc[0] == 1.0 and tr["t_s"].iloc[-1] == pytest.approx(1800.98, abs=1e-9)
     on_grid = tr.iloc[::50].reset_index(drop=True)
@@ -548,7 +586,7 @@ def test_resample_keeps_1hz_points_exactly(whtc_den):
 
 
 def test_resample_interpolates_linearly_and_holds_flag(whtc_den):
-    tr = cy.resample(whtc_den, dt_s=0.02)
+    tr = resample(whtc_den, dt_s=0.02)
     tab = whtc_den.table
     # t = 27.5 lies between a driven point (27) and the first motoring point (28).
     i = int(round((27.5 - 1.0) / 0.02))
@@ -566,13 +604,13 @@ def test_resample_interpolates_linearly_and_holds_flag(whtc_den):
 
 
 def test_resample_window(whtc_den):
-    full = cy.resample(whtc_den, dt_s=0.02)
-    first = cy.resample(whtc_den, dt_s=0.02, t_start_s=1.0, t_end_s=601.0)
+    full = resample(whtc_den, dt_s=0.02)
+    first = resample(whtc_den, dt_s=0.02, t_start_s=1.0, t_end_s=601.0)
     assert len(first) == 30000
     assert first["t_s"].iloc[0] == 1.0 and first["t_s"].max() < 601.0
     for col in first.columns:
         np.testing.assert_array_equal(first[col], full[col].iloc[:30000])
-    mid = cy.resample(whtc_den.table, dt_s=0.02, t_start_s=100.0, t_end_s=110.0)
+    mid = resample(whtc_den.table, dt_s=0.02, t_start_s=100.0, t_end_s=110.0)
     assert len(mid) == 500 and mid["t_s"].iloc[0] == 100.0 and mid["t_s"].iloc[-1] < 110.0
     np.testing.assert_array_equal(mid["speed_rpm"].iloc[::50],
                                   whtc_den.table["speed_rpm"].iloc[99:109])
@@ -590,12 +628,74 @@ def test_resample_window(whtc_den):
 )
 def test_resample_bad_window(whtc_den, kw, field):
     with pytest.raises(InputError) as e:
-        cy.resample(whtc_den, **kw)
+        resample(whtc_den, **kw)
     assert e.value.field == field
 
 
 def test_resample_rejects_irregular_table(whtc_den):
     tab = whtc_den.table.drop(index=5)
     with pytest.raises(InputError) as e:
-        cy.resample(tab)
+        resample(tab)
     assert e.value.field == "t_s"
+
+
+# ---------------------------------------------------------------------------------------------
+# Trajectory (the library call of the workflow's cycle rule) and the configurable motoring rule
+# ---------------------------------------------------------------------------------------------
+
+
+def _toy_maps() -> OperatingMaps:
+    """3 x 3 maps: torque 12 fuel - 60 N m at every speed (1020 N m at full load), set-points
+    linear in speed and fuel."""
+    speed, fuel = np.meshgrid([800.0, 1600.0, 2400.0], [10.0, 50.0, 90.0], indexing="ij")
+    speed, fuel = speed.ravel(), fuel.ravel()
+    return OperatingMaps(pd.DataFrame({
+        "speed_rpm": speed, "fuel_mm3": fuel, "torque_nm": 12.0 * fuel - 60.0,
+        "p_im_bar": 1.0 + fuel / 50.0, "x_egr": 0.3 - fuel / 500.0,
+        "u_egr_pct": speed / 100.0, "u_vgt_pct": 40.0 + fuel / 10.0,
+    }))
+
+
+def test_trajectory_default_motoring_is_minus_40pct_of_full_load():
+    maps = _toy_maps()
+    traj = cycle_trajectory(WHTC_CSV, "whtc", maps, idle_speed_rpm=800.0,
+                            governor_cutoff_rpm=3000.0, dt_s=0.02, t_start_s=1, t_end_s=601)
+    tab = traj.table
+    assert len(tab) == 600 * 50 and not tab.isna().any().any()
+    curve = full_load_curve_from_maps(maps, 800.0, 3000.0)
+    # On whole seconds the trace is the 1 Hz cycle itself (see the resampling tests).
+    mot = tab[tab.motoring & np.isclose(tab.t_s % 1.0, 0.0)]
+    assert len(mot) > 10
+    np.testing.assert_array_equal(mot.torque_nm, -0.4 * curve.torque_max(mot.speed_rpm))
+    assert (mot.fuel_mm3 == 10.0).all()  # below the lowest map torque: the grid's lowest fuel
+    meta = traj.metadata()
+    assert meta["cycle_motoring_rule"] == "minus_40pct" and meta["cycle_regulation"] == "whtc"
+    sp = whtc_characteristic_speeds(curve)
+    assert float(meta["cycle_n_hi_rpm"]) == sp["n_hi_rpm"]
+    # the engine curve ends at the governor cut-off with zero torque, 1020 N m below it
+    assert curve.torque_max(3000.0) == 0.0 and curve.torque_max(2400.0) == 1020.0
+
+
+@pytest.mark.parametrize("rule", ["motoring_curve", "idle_to_n_hi"])
+def test_engine_curve_has_no_motoring_curve_for_the_other_rules(rule):
+    # Why the config offers only minus_40pct: the maps end at the grid's lowest fuel, so the
+    # engine's full-load curve carries no motoring curve, which both other rules read.
+    with pytest.raises(InputError) as e:
+        cycle_trajectory(WHTC_CSV, "whtc", _toy_maps(), idle_speed_rpm=800.0,
+                         governor_cutoff_rpm=3000.0, dt_s=0.02, motoring=rule)
+    assert e.value.field == "motoring_torque_nm" and e.value.source == "engine full-load curve"
+    assert rule in str(e.value)
+
+
+def test_config_check_rejects_a_motoring_rule_the_engine_cannot_supply():
+    """The schema the Snakefile validates against, before any job: only minus_40pct."""
+    schema = yaml.safe_load((ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text())
+    config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    validator = jsonschema.Draft202012Validator(schema)
+    assert config["cycle_options"]["motoring"] == "minus_40pct"
+    assert list(validator.iter_errors(config)) == []
+    for rule in ("idle_to_n_hi", "motoring_curve"):
+        config["cycle_options"]["motoring"] = rule
+        errors = list(validator.iter_errors(config))
+        assert [list(e.absolute_path) for e in errors] == [["cycle_options", "motoring"]]
+        assert repr(rule) in errors[0].message and "'minus_40pct'" in errors[0].message

@@ -4,10 +4,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from airpath.engine.cycles import denormalise, load_cycle, resample
+from airpath.cycles.full_load import full_load_curve_from_maps
+from airpath.cycles.trajectory import cycle_trajectory
 from airpath.engine.maps import SetpointSpec, feedforward_from_setpoints
 from airpath.engine.steady_state import equilibrium
-from airpath.engine.torque import OperatingMaps, cycle_trajectory
+from airpath.engine.torque import OperatingMaps
 from airpath.errors import InputError
 
 
@@ -64,7 +65,7 @@ def test_fuel_map_inverts_the_torque_map(maps_table):
         assert float(maps.fuel_mm3(r.speed_rpm, r.torque_nm)) == pytest.approx(r.fuel_mm3)
     assert float(maps.fuel_mm3(1500.0, -200.0)) == 10.0  # overrun: the grid's lowest fuel
     assert float(maps.fuel_mm3(1500.0, 1e4)) == 90.0
-    curve = maps.full_load_curve(800.0, 3000.0)
+    curve = full_load_curve_from_maps(maps, 800.0, 3000.0)
     assert curve.torque_max(3000.0) == 0.0
     assert curve.torque_max(2000.0) == pytest.approx(
         maps_table[(maps_table.speed_rpm == 2000) & (maps_table.fuel_mm3 == 90)].torque_nm.iloc[0])
@@ -79,9 +80,9 @@ def test_torque_must_rise_with_fuel(maps_table):
 
 def test_whtc_trajectory_stays_on_the_maps(root, maps_table):
     maps = OperatingMaps(maps_table)
-    curve = maps.full_load_curve(800.0, 3000.0)
-    den = denormalise(load_cycle(root / "resources/cycles/whtc.csv", "whtc"), curve)
-    traj = cycle_trajectory(maps, resample(den, dt_s=0.02, t_start_s=1, t_end_s=601))
+    traj = cycle_trajectory(root / "resources/cycles/whtc.csv", "whtc", maps,
+                            idle_speed_rpm=800.0, governor_cutoff_rpm=3000.0, dt_s=0.02,
+                            t_start_s=1, t_end_s=601).table
     assert len(traj) == 600 * 50
     assert traj.speed_rpm.min() >= 800.0
     assert traj.fuel_mm3.between(10.0, 90.0).all()

@@ -144,7 +144,9 @@ properties:
     additionalProperties: false
     required: [motoring]
     properties:
-      motoring: {enum: [minus_40pct, idle_to_n_hi]}
+      # Only minus_40pct: the engine's full-load curve (from the set-point maps) has no
+      # motoring curve, which the library's other rules (motoring_curve, idle_to_n_hi) need.
+      motoring: {enum: [minus_40pct]}
   excitation:
     type: object
     additionalProperties: false

@@ -1,14 +1,14 @@
-"""Full-load curve, fuel map fuel_mm3(speed, torque) and set-point look-up along a trajectory.
+"""Fuel map fuel_mm3(speed, torque), set-point look-up and cycle windows, from the set-point maps.
 
-All three come from the steady-state table of the set-point maps (one row per grid point with
+All come from the steady-state table of the set-point maps (one row per grid point with
 speed_rpm, fuel_mm3, torque_nm, p_im_bar, x_egr, u_egr_pct, u_vgt_pct):
-- the full-load torque at a grid speed is the torque at the highest fuel of the grid; above the
-  highest grid speed a governor line takes it to zero at ``governor_cutoff_rpm``;
 - the fuel map inverts torque(fuel) at each grid speed (torque rises strictly with fuel) and
   interpolates linearly in speed; torques below the minimum-fuel torque (motoring, or overrun)
   get the grid's minimum fuel, since the air-path maps end there;
 - set-points and feed-forward are bilinear in (speed, fuel), clamped at the grid edge, like the
   study's look-up tables.
+The full-load curve built from these maps, and the cycle trajectory along them, are in
+``airpath.cycles`` (which imports this module, not the other way round).
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import numpy as np
 import pandas as pd
 from scipy.interpolate import RegularGridInterpolator
 
-from airpath.engine.cycles import FullLoadCurve
 from airpath.errors import InputError
 
 MAP_COLUMNS = ("p_im_bar", "x_egr", "u_egr_pct", "u_vgt_pct")
@@ -56,21 +55,6 @@ class OperatingMaps:
         pts = self._clamp(speed_rpm, fuel_mm3)
         return {c: self._interp[c](pts).reshape(pts.shape[:-1]) for c in MAP_COLUMNS}
 
-    def full_load_curve(self, idle_speed_rpm: float, governor_cutoff_rpm: float) -> FullLoadCurve:
-        """Full-load torque at the grid speeds (highest fuel), plus the governor line to zero."""
-        if governor_cutoff_rpm <= self.speed_grid_rpm[-1]:
-            raise InputError("config: engine", "governor_cutoff_rpm",
-                             f"a speed above the grid's highest {self.speed_grid_rpm[-1]:g} rpm",
-                             governor_cutoff_rpm)
-        if not self.speed_grid_rpm[0] <= idle_speed_rpm < self.speed_grid_rpm[-1]:
-            raise InputError("config: engine", "idle_speed_rpm",
-                             f"a speed inside the grid [{self.speed_grid_rpm[0]:g}, "
-                             f"{self.speed_grid_rpm[-1]:g}] rpm", idle_speed_rpm)
-        speeds = np.append(self.speed_grid_rpm, governor_cutoff_rpm)
-        torque = np.append(self.torque_nm[:, -1], 0.0)
-        return FullLoadCurve(speed_rpm=speeds, torque_max_nm=torque, n_idle_rpm=idle_speed_rpm,
-                             source="engine full-load curve")
-
     def fuel_mm3(self, speed_rpm, torque_nm) -> np.ndarray:
         """Fuel [mm^3/stroke] that gives torque [N m] at speed [rpm] at the set-point maps'
         steady state; clamped to the grid's fuel range."""
@@ -87,19 +71,6 @@ class OperatingMaps:
         # lo + w (hi - lo) is exact where both speeds give the same fuel (motoring: the grid's
         # minimum); clipped, as the blend of two in-range values can round a hair outside.
         return np.clip(lo + w * (hi - lo), self.fuel_grid_mm3[0], self.fuel_grid_mm3[-1])
-
-
-def cycle_trajectory(maps: OperatingMaps, trace: pd.DataFrame) -> pd.DataFrame:
-    """Add fuel, set-points and feed-forward to a resampled cycle trace (t_s, speed_rpm,
-    torque_nm, motoring): the operating points the closed loop and the validation run along."""
-    out = trace.copy()
-    out["fuel_mm3"] = maps.fuel_mm3(trace["speed_rpm"], trace["torque_nm"])
-    look = maps.lookup(out["speed_rpm"], out["fuel_mm3"])
-    out["p_im_trg_bar"] = look["p_im_bar"]
-    out["x_egr_trg"] = look["x_egr"]
-    out["u_egr_ff_pct"] = look["u_egr_pct"]
-    out["u_vgt_ff_pct"] = look["u_vgt_pct"]
-    return out
 
 
 def cycle_window(traj: pd.DataFrame, window_s) -> pd.DataFrame:
