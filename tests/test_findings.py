@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from airpath.report import findings as fd
+from airpath.report import verdicts
 from airpath.report.paper_reference import PAPER, change_key, paper_cycles
 
 SPECS = [spec for group in fd.finding_specs() for spec in group]
@@ -37,7 +38,7 @@ def test_every_paper_number_is_read_by_the_finding_that_declares_it():
     for spec in SPECS:
         got = set()
         if not isinstance(spec.study, str):
-            for case in fd.cases(spec, art[spec.artefact]):
+            for case in verdicts.cases(spec, art[spec.artefact]):
                 rows = _Recorder({k: PAPER[k] for k in spec.paper})
                 spec.study(case, rows)
                 got |= rows.read
@@ -125,7 +126,7 @@ def test_spec_columns_exist_in_the_artefact(spec, artefacts):
 
 def test_built_artefacts_test_every_finding(artefacts):
     """On complete artefacts no finding of this run's cycle is untested for want of data."""
-    found = fd.evaluate(fd.finding_specs(), artefacts)
+    found = verdicts.evaluate(fd.finding_specs(), artefacts)
     untested = [(f.id, f.note) for f in found if f.holds is None and "FTP" not in f.claim]
     assert untested == []
     assert {f.id for f in found} >= {"1", "2", "3", "S", "R", "4", "5", "6", "7", "8", "F",

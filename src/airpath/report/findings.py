@@ -3,7 +3,8 @@
 Each finding is a :class:`FindingSpec` (data): the artefact it reads and the columns it needs,
 what it is evaluated over (once, per cycle, per MPC), the claim, the study's number (from
 :mod:`airpath.report.paper_reference`), the criterion, and the short function that derives
-this run's number and the verdict. :func:`evaluate` is the one loop over the specs; it gives
+this run's number and the verdict. :func:`airpath.report.verdicts.evaluate` is the one loop over
+the specs; it gives
 :class:`Finding` rows: the claim, the study's number, this run's number(s), a verdict ``holds``
 (True / False / None = not tested) and a note. The criteria are fixed here (:class:`Criteria`)
 and printed next to each verdict; nothing is tuned toward the paper's numbers. Inputs are
@@ -21,21 +22,23 @@ import numpy as np
 import pandas as pd
 
 from airpath.engine.step_test import settling_time_s
-from airpath.errors import InputError
 from airpath.report.paper_reference import (
-    PAPER,
     PaperNumber,
     change_key,
     paper_cycles,
     paper_value,
 )
-from airpath.study import CONTROLLERS, MODELS, STUDY_MPCS
+from airpath.report.verdicts import (
+    Case,
+    Finding,
+    FindingSpec,
+    Outcome,
+    controller_label,
+    evaluate,
+    untested,
+)
+from airpath.study import MODELS, STUDY_MPCS
 
-#: Why a cycle of the study may be missing from this project.
-MISSING_CYCLE_REASON = {
-    "ftp": "the US heavy-duty FTP table is not shipped with this project (no faithful copy), "
-           "so no FTP results exist",
-}
 PERIOD_MS = paper_value("control_period_ms")   # the study's sampling and control period
 MPCS = STUDY_MPCS
 
@@ -71,99 +74,9 @@ class Criteria:
     period_ms: float = PERIOD_MS    # C1: the control period a step must fit in
 
 
-@dataclass(frozen=True)
-class Finding:
-    """One claim of the study next to this run's number; ``holds`` None means not tested."""
-
-    id: str
-    claim: str
-    study: str
-    this_run: str
-    holds: bool | None
-    criterion: str = ""
-    note: str = ""
-
-    @property
-    def verdict(self) -> str:
-        return {True: "holds", False: "does not hold", None: "not tested"}[self.holds]
-
-
-@dataclass(frozen=True)
-class Case:
-    """One evaluation of a spec: its artefact (None = missing) and where it is from."""
-
-    table: pd.DataFrame | None
-    cycle: str = ""
-    structure: str = ""
-    controller: str = ""
-    run_cycles: tuple[str, ...] = ()   # this run's cycles (for the reason a cycle is absent)
-
-    @property
-    def in_run(self) -> bool:
-        return not self.cycle or self.cycle in self.run_cycles
-
-    @property
-    def where(self) -> str:
-        """The claim's bracket: 'WHTC' or 'WHTC, delayed structure'."""
-        return self.cycle.upper() + (f", {self.structure} structure" if self.structure else "")
-
-
-@dataclass(frozen=True)
-class Outcome:
-    """What a spec's measure derives: this run's number, the verdict and a note; ``detail``
-    is appended to the claim in brackets, ``id`` / ``study`` replace the spec's."""
-
-    this_run: str
-    holds: bool | None
-    note: str = ""
-    detail: str = ""
-    id: str | None = None
-    study: str | None = None
-
-
-#: study text from (case, the spec's paper rows by key)
-StudyText = Callable[[Case, Mapping[str, PaperNumber]], str]
-
-
-@dataclass(frozen=True)
-class FindingSpec:
-    """One finding as data; :func:`evaluate` runs it over ``over``'s cases.
-
-    ``over``: 'once', 'mpcs' (per MPC), 'run cycles', 'study and run cycles' (the study's
-    ``study_cycles`` too, "not tested" when absent here) or 'study cycles'; ``by_structure``
-    splits a cycle's table into its structures' blocks. ``claim`` is formatted with ``where``
-    and ``controller``; ``missing`` (with ``cycle``) is the reason when the artefact is None;
-    ``columns`` are read from it (missing: InputError from ``source``, or not tested with
-    ``columns_missing`` when set); ``optional`` columns are read when present. ``paper``: the
-    reference rows ``study`` reads. ``measure(table, case)`` gives the Outcome(s).
-    """
-
-    id: str
-    artefact: str
-    over: str
-    claim: str
-    study: str | StudyText
-    criterion: str
-    measure: Callable[[pd.DataFrame, Case], Outcome | list[Outcome]]
-    missing: str
-    columns: tuple[str, ...]
-    source: str = ""
-    columns_missing: str | None = None
-    optional: tuple[str, ...] = ()
-    paper: tuple[str, ...] = ()
-    study_cycles: tuple[str, ...] = ()
-    by_structure: bool = False
-    criterion_if_absent: bool = True    # the criterion beside "not tested: no such cycle"
-
-
 # ---------------------------------------------------------------------------------------------
 # formatting and helpers
 # ---------------------------------------------------------------------------------------------
-
-
-def controller_label(name: str) -> str:
-    """'mpc_A' -> 'MPC-A', 'ff_only' -> 'FF only', 'pi' -> 'PI' (the study's short names)."""
-    return CONTROLLERS[name].short if name in CONTROLLERS else name
 
 
 def _model_label(name: str) -> str:
@@ -184,22 +97,6 @@ def _num(v: float, unit: str = "", digits: int = 3) -> str:
 
 def _change_pct(value: float, ref: float) -> float:
     return float(100.0 * (value - ref) / ref) if ref != 0 else float("nan")
-
-
-def _require(df: pd.DataFrame, columns, source: str) -> None:
-    for c in columns:
-        if c not in df.columns:
-            raise InputError(source, c, f"column present (have {list(df.columns)})", "missing")
-
-
-def _untested(why: str, **kw) -> Outcome:
-    return Outcome("—", None, f"not tested: {why}", **kw)
-
-
-def _missing_cycle_reason(cycle: str, have) -> str:
-    if cycle in MISSING_CYCLE_REASON:
-        return MISSING_CYCLE_REASON[cycle]
-    return f"no {cycle.upper()} cycle in this run (cycles: {', '.join(sorted(have)) or 'none'})"
 
 
 def _changes(table: pd.DataFrame, key: str, ref: str, names, output: str) -> dict[str, float]:
@@ -245,10 +142,10 @@ def _thermal_steps(step: pd.DataFrame, case: Case, c: Criteria) -> list[Outcome]
     value at the end of the segment (the cases share steady states)."""
     cases = {k: g.sort_values("t_s").reset_index(drop=True) for k, g in step.groupby("case")}
     if "I" not in cases or "II" not in cases:
-        return [_untested(f"cases present: {sorted(cases)}; need I and II")]
+        return [untested(f"cases present: {sorted(cases)}; need I and II")]
     steps = operating_point_steps(cases["I"])
     if not steps:
-        return [_untested("the step schedule has no fuel or speed step")]
+        return [untested("the step schedule has no fuel or speed step")]
     one, two = cases["I"], cases["II"]
     out = []
     for k, (t0, t1, what) in enumerate(steps, start=1):
@@ -256,7 +153,7 @@ def _thermal_steps(step: pd.DataFrame, case: Case, c: Criteria) -> list[Outcome]
         seg = one[(one.t_s >= t0 - 1e-9) & (one.t_s < t1)]
         y_final = float(seg.p_im_bar.iloc[-1])
         if abs(y_final - float(seg.p_im_bar.iloc[0])) < c.min_change_bar:
-            out.append(_untested("p_im does not change at this step", **tag))
+            out.append(untested("p_im does not change at this step", **tag))
             continue
         ta, tb = (settling_time_s(s.t_s.to_numpy(), s.p_im_bar.to_numpy(), t0, t1, c.fraction,
                                   y_final) for s in (one, two))
@@ -280,7 +177,7 @@ def _better(table: pd.DataFrame, case: Case, *, key: str, ref: str, names: Seque
     """Each name's mean |e_output| at least ``margin_pct`` % below ``ref``'s."""
     absent = _absent(table, key, [ref, *names])
     if absent:
-        return _untested(f"no rows for {', '.join(map(label, absent))} in the {what} for "
+        return untested(f"no rows for {', '.join(map(label, absent))} in the {what} for "
                          f"{case.cycle}")
     ch = _changes(table, key, ref, names, output)
     value = ", ".join(f"{label(n)} {_pct(v)}" for n, v in ch.items()) + f" vs {label(ref)}"
@@ -337,7 +234,7 @@ def _structure_gain(table: pd.DataFrame, case: Case) -> Outcome:
     parts, failing = [], []
     for m in sorted(table.model.unique()):
         if ("delayed", m) not in t.index or ("first_order", m) not in t.index:
-            return _untested(f"Model {m} lacks a structure")
+            return untested(f"Model {m} lacks a structure")
         ch = {o: _change_pct(float(t.loc[("delayed", m), c]), float(t.loc[("first_order", m), c]))
               for o, c in H50_COLUMNS.items()}
         parts.append(f"Model {m} p_im {_pct(ch['p_im'])}, x_egr {_pct(ch['x_egr'])}")
@@ -392,7 +289,7 @@ def _tip_rows(table: pd.DataFrame, case: Case):
 
 
 def _no_tip_rows(case: Case) -> Outcome:
-    return _untested(f"no {controller_label(case.controller)} rows in the tip-in/out table")
+    return untested(f"no {controller_label(case.controller)} rows in the tip-in/out table")
 
 
 def _tip_speed(table: pd.DataFrame, case: Case, c: Criteria) -> Outcome:
@@ -440,7 +337,7 @@ def _tip_speed_study(case: Case, ref: Mapping[str, PaperNumber]) -> str:
 
 def _no_rows(table: pd.DataFrame, names) -> Outcome | None:
     absent = _absent(table, "controller", names)
-    return _untested(f"no rows for {', '.join(map(controller_label, absent))}") if absent \
+    return untested(f"no rows for {', '.join(map(controller_label, absent))}") if absent \
         else None
 
 
@@ -489,7 +386,7 @@ FUEL_TERM_NOTE = (
 def _fuel_term(table: pd.DataFrame, case: Case) -> Outcome:
     """Change [%] of MPC-C's mean errors against MPC-C without the measured fuel change."""
     if not {"mpc_C", "mpc_C_fuel_off"} <= set(table.controller.astype(str)):
-        return _untested("MPC-C with and without the fuel term not both in the closed-loop "
+        return untested("MPC-C with and without the fuel term not both in the closed-loop "
                          "table")
     ch = {o: _changes(table, "controller", "mpc_C_fuel_off", ["mpc_C"], o)["mpc_C"]
           for o in ("p_im", "x_egr")}
@@ -509,7 +406,7 @@ def _step_times(table: pd.DataFrame, case: Case, period_ms: float) -> Outcome:
     """Median, p99 and max controller step time [ms] of each MPC against the period."""
     mpcs = _mpc_rows(table)
     if mpcs.empty:
-        return _untested(_NO_SOLVE_TIMES)
+        return untested(_NO_SOLVE_TIMES)
     times = "; ".join(f"{controller_label(r.controller)}: median {r.solve_time_median_ms:.3g}, "
                       f"p99 {r.solve_time_p99_ms:.3g}, max {r.solve_time_max_ms:.3g} ms"
                       for r in mpcs.itertuples(index=False))
@@ -523,7 +420,7 @@ def _qp_failures(table: pd.DataFrame, case: Case) -> Outcome:
     """QP failures (fallback steps) of each MPC."""
     mpcs = _mpc_rows(table)
     if mpcs.empty:
-        return _untested(_NO_SOLVE_TIMES)
+        return untested(_NO_SOLVE_TIMES)
     fails = "; ".join(f"{controller_label(r.controller)}: {int(r.qp_failures)}"
                       + (f" of {int(r.n_samples)} steps" if "n_samples" in mpcs.columns else "")
                       for r in mpcs.itertuples(index=False))
@@ -536,11 +433,11 @@ def _qp_failures(table: pd.DataFrame, case: Case) -> Outcome:
 def _pi_baseline(table: pd.DataFrame, case: Case) -> Outcome:
     """Change [%] of each MPC's mean errors against the PI's."""
     if "pi" not in set(table.controller):
-        return _untested("no PI baseline in this run (controller 'pi' not among "
+        return untested("no PI baseline in this run (controller 'pi' not among "
                          "closed_loop.controllers)")
     mpcs = [m for m in MPCS if m in set(table.controller)]
     if not mpcs:
-        return _untested("no MPC rows in the closed-loop table")
+        return untested("no MPC rows in the closed-loop table")
     parts, failing = [], []
     for m in mpcs:
         ch = {o: _changes(table, "controller", "pi", [m], o)[m] for o in ("p_im", "x_egr")}
@@ -682,61 +579,6 @@ def finding_specs(c: Criteria | None = None) -> tuple[tuple[FindingSpec, ...], .
 # ---------------------------------------------------------------------------------------------
 # the loop
 # ---------------------------------------------------------------------------------------------
-
-
-def _by_structure(case: Case) -> list[Case]:
-    """A validation table's blocks per model structure, in table order (the case itself if it
-    has no structure column)."""
-    t = case.table
-    if t is None or "structure" not in t.columns:
-        return [case]
-    return [replace(case, table=t[t.structure == st], structure=st) for st in t.structure.unique()]
-
-
-def cases(spec: FindingSpec, artefact) -> list[Case]:
-    """The cases ``spec`` is evaluated over; ``artefact`` is a table or {cycle: table}."""
-    if spec.over == "once":
-        return [Case(artefact)]
-    if spec.over == "mpcs":
-        return [Case(artefact, controller=m) for m in MPCS]
-    tables: Mapping[str, pd.DataFrame | None] = artefact
-    cycles = {"run cycles": sorted(tables), "study cycles": list(spec.study_cycles),
-              "study and run cycles": sorted(set(spec.study_cycles) | set(tables))}[spec.over]
-    out = [Case(tables.get(cy), cycle=cy, run_cycles=tuple(tables)) for cy in cycles]
-    return [s for cs in out for s in _by_structure(cs)] if spec.by_structure else out
-
-
-def _evaluate_one(spec: FindingSpec, case: Case) -> list[Finding]:
-    """The spec's Finding row(s) for one case."""
-    claim = spec.claim.format(where=case.where, controller=controller_label(case.controller))
-    study = spec.study if isinstance(spec.study, str) else \
-        spec.study(case, {k: PAPER[k] for k in spec.paper})
-    if not case.in_run:
-        reason = _missing_cycle_reason(case.cycle, case.run_cycles)
-        outcomes = [_untested(reason)]
-        criterion = spec.criterion if spec.criterion_if_absent else ""
-    elif case.table is None:
-        outcomes, criterion = [_untested(spec.missing.format(cycle=case.cycle))], spec.criterion
-    elif spec.columns_missing and not set(spec.columns) <= set(case.table.columns):
-        outcomes, criterion = [_untested(spec.columns_missing)], spec.criterion
-    else:
-        _require(case.table, spec.columns, spec.source.format(cycle=case.cycle))
-        outcomes, criterion = spec.measure(case.table, case), spec.criterion
-    if isinstance(outcomes, Outcome):
-        outcomes = [outcomes]
-    return [Finding(o.id or spec.id, f"{claim} [{o.detail}]" if o.detail else claim,
-                    o.study or study, o.this_run, o.holds, criterion, o.note) for o in outcomes]
-
-
-def evaluate(specs: Sequence[Sequence[FindingSpec]], artefacts: Mapping) -> list[Finding]:
-    """The one loop: every spec over its cases, in order. ``artefacts``: 'step', 'tip_in_out'
-    (tables or None) and 'validation', 'closed_loop' ({cycle: table or None})."""
-    out: list[Finding] = []
-    for group in specs:
-        for case in cases(group[0], artefacts[group[0].artefact]):
-            for spec in group:
-                out += _evaluate_one(spec, case)
-    return out
 
 
 def study_findings(step: pd.DataFrame | None, validation: Mapping[str, pd.DataFrame | None],
