@@ -4,10 +4,11 @@ Each finding is a :class:`FindingSpec` (data): the artefact it reads and the col
 what it is evaluated over (once, per cycle, per MPC), the claim, the study's number (from
 :mod:`airpath.report.paper_reference`), the criterion, and the short function that derives
 this run's number and the verdict. :func:`airpath.report.verdicts.evaluate` is the one loop
-over the specs; it gives :class:`Finding` rows: the claim, the study's number, this run's number(s), a verdict ``holds``
-(True / False / None = not tested) and a note. The criteria are fixed here (:class:`Criteria`)
-and printed next to each verdict; nothing is tuned toward the paper's numbers. Inputs are
-DataFrames (``None`` when the artefact is missing, which gives "not tested").
+over the specs; it gives :class:`Finding` rows: the claim, the study's number, this run's
+number(s), a verdict ``holds`` (True / False / None = not tested) and a note. The criteria are
+fixed here (:class:`Criteria`) and printed next to each verdict; nothing is tuned toward the
+paper's numbers. Inputs are DataFrames (``None`` when the artefact is missing, which gives
+"not tested").
 """
 
 from __future__ import annotations
