@@ -356,6 +356,177 @@ def _logger(log) -> Callable[[str], None]:
     raise InputError("tune_weights", "log", "None, a logging.Logger or a callable(str)", log)
 
 
+class _Search:
+    """The state of one search in log10 space: the distinct evaluations (cache, in order in
+    history), the best point so far and the budget.
+
+    ``breakdown(x)`` evaluates once per distinct point (clipped to the bounds, keyed to 1e-9
+    decades) and raises _BudgetExhausted when a new point would exceed the budget; the
+    objective, tracking_error and margins methods are what the scipy methods call.
+    """
+
+    def __init__(self, evaluate: Callable[[dict[str, float]], object], spec: TuningSpec,
+                 names: tuple[str, ...], lo: np.ndarray, hi: np.ndarray, x0: np.ndarray,
+                 budget: int, on_error: str, say: Callable[[str], None], tag: str):
+        self.evaluate = evaluate
+        self.spec = spec
+        self.names = names
+        self.lo, self.hi = lo, hi
+        self.budget = budget
+        self.on_error = on_error
+        self.say, self.tag = say, tag
+        self.cache: dict[tuple, tuple[ObjectiveBreakdown, object]] = {}
+        self.history: list[tuple[dict[str, float], float]] = []
+        # Lexicographic key of the best: (spec not met, no response, J); smaller is better.
+        self.best_key: tuple = (True, True, math.inf)
+        self.best_x = x0
+        self.best_breakdown: ObjectiveBreakdown | None = None
+        self.best_metrics = None
+        # A failure is penalised as every term failing: the most terms any evaluation had.
+        self.n_worst_terms = 1
+        self.n_margins = 0   # the constraint size, from the first successful evaluation
+        self._log_every = max(1, math.ceil(budget / 10))
+        self._next_log = self._log_every
+
+    @property
+    def n_evaluations(self) -> int:
+        return len(self.cache)
+
+    def weights_of(self, x) -> dict[str, float]:
+        """Linear weights {name: 10^x} of a log10 vector."""
+        return {n: float(10.0 ** v) for n, v in zip(self.names, x, strict=True)}
+
+    def _failure(self, exc: Exception) -> tuple[ObjectiveBreakdown, object]:
+        # Worse than any response the loop produced: every term failed twice over; a
+        # rejection that says by how much (``excess`` >= 0, e.g. a spectral radius over
+        # its margin) is penalised in proportion, so the search can still walk out of it.
+        excess = float(getattr(exc, "excess", 0.0))
+        v = 2.0 * CAP * self.n_worst_terms * (1.0 + 1e3 * max(excess, 0.0))
+        bd = ObjectiveBreakdown(CAP + self.spec.big_m * v, CAP, v, False, 0, 0, ())
+        return bd, {"error": repr(exc)}
+
+    def breakdown(self, x) -> ObjectiveBreakdown:
+        """J and its parts at x (log10, (d,)): from the cache, or one call of evaluate."""
+        x = np.clip(np.asarray(x, dtype=float), self.lo, self.hi)
+        key = tuple(np.round(x, 9))
+        if key in self.cache:
+            return self.cache[key][0]
+        if len(self.cache) >= self.budget:
+            raise _BudgetExhausted
+        w = self.weights_of(x)
+        try:
+            metrics = self.evaluate(w)
+            bd = objective(metrics, self.spec)
+        except InputError:
+            raise
+        except Exception as exc:
+            if self.on_error == "raise":
+                raise
+            bd, metrics = self._failure(exc)
+        self.n_worst_terms = max(self.n_worst_terms, bd.n_terms)
+        if self.n_margins == 0 and bd.terms:
+            self.n_margins = constraint_margins(bd).size
+        self.cache[key] = (bd, metrics)
+        self.history.append((w, bd.objective))
+        # Lexicographic: spec met, then a response at all (not a failed evaluate), then J.
+        k = (not bd.spec_met, not bd.terms, bd.objective)
+        if k < self.best_key:
+            self.best_key, self.best_x = k, x.copy()
+            self.best_breakdown, self.best_metrics = bd, metrics
+        self._report_progress()
+        return bd
+
+    def _report_progress(self) -> None:
+        n = len(self.cache)
+        if n >= self._next_log or n == self.budget:
+            self._next_log += self._log_every
+            self.say(f"{self.tag}{n}/{self.budget} evaluations ({100.0 * n / self.budget:.0f} %), "
+                     f"best J = {self.best_breakdown.objective:.5g}, "
+                     f"spec met: {self.best_breakdown.spec_met}")
+
+    def objective(self, x) -> float:
+        """J = E + big_m * V at x."""
+        return self.breakdown(x).objective
+
+    def tracking_error(self, x) -> float:
+        """E at x (COBYQA's objective; V's margins are its constraints)."""
+        return self.breakdown(x).tracking_error
+
+    def margins(self, x) -> np.ndarray:
+        """The signed constraint margins at x (n_margins,); CAP each for a penalised failure."""
+        bd = self.breakdown(x)
+        if not bd.terms:  # a penalised failure
+            return np.full(self.n_margins, CAP)
+        g = constraint_margins(bd)
+        if g.size != self.n_margins:
+            raise InputError("evaluate()", "result", f"the same {self.n_margins} constraint "
+                             "margins on every call", f"{g.size}")
+        return g
+
+
+def _local_run(search: _Search, method: str, x_start: np.ndarray, step: float,
+               xatol_log10: float) -> None:
+    """One run of the local method from x_start with initial step ``step`` [decades]."""
+    lo, hi, budget = search.lo, search.hi, search.budget
+    bounds = list(zip(lo, hi, strict=True))
+    if method == "nelder-mead":
+        simplex = [x_start]
+        for i in range(len(search.names)):
+            v = x_start.copy()
+            # Step inwards when the bound is closer than the step.
+            v[i] = x_start[i] + step if x_start[i] + step <= hi[i] else max(
+                x_start[i] - step, lo[i])
+            simplex.append(v)
+        optimize.minimize(
+            search.objective, x_start, method="Nelder-Mead", bounds=bounds,
+            options={"initial_simplex": np.array(simplex), "xatol": xatol_log10,
+                     "fatol": 1e-6, "maxfev": 50 * budget, "maxiter": 50 * budget})
+    elif method == "cobyqa" and search.n_margins == 0:
+        # Nothing evaluated successfully yet: no constraint size; use J unconstrained.
+        optimize.minimize(
+            search.objective, x_start, method="COBYQA", bounds=bounds,
+            options={"initial_tr_radius": step, "final_tr_radius": xatol_log10,
+                     "maxfev": 50 * budget, "maxiter": 50 * budget})
+    elif method == "cobyqa":
+        # Constrained form: min E s.t. every signed margin <= 0, inside the bounds.
+        optimize.minimize(
+            search.tracking_error, x_start, method="COBYQA", bounds=bounds,
+            constraints=[optimize.NonlinearConstraint(search.margins, -np.inf, 0.0)],
+            options={"initial_tr_radius": step, "final_tr_radius": xatol_log10,
+                     "maxfev": 50 * budget, "maxiter": 50 * budget})
+    else:
+        optimize.minimize(
+            search.objective, x_start, method="Powell", bounds=bounds,
+            options={"xtol": xatol_log10, "ftol": 1e-6, "maxfev": 50 * budget,
+                     "direc": np.eye(len(search.names)) * step})
+
+
+def _run(search: _Search, method: str, x0: np.ndarray, seed: int, n_initial: int,
+         initial_step_log10: float, xatol_log10: float) -> str:
+    """The search after the start's evaluation; returns its stop message (unless the budget
+    runs out, which raises _BudgetExhausted)."""
+    lo, hi, d = search.lo, search.hi, len(search.names)
+    if method == "differential_evolution":
+        popsize = max(2, math.ceil(max(n_initial, 2 * d) / d))
+        optimize.differential_evolution(
+            search.objective, list(zip(lo, hi, strict=True)), seed=seed, polish=False,
+            init="sobol", popsize=popsize, maxiter=10 * search.budget, x0=x0, tol=0.0, atol=0.0)
+        return "differential evolution ended"
+    if n_initial > 0:
+        sob = qmc.Sobol(d=d, scramble=True, seed=seed)
+        # random_base2 keeps Sobol's balance; only the first n_initial are used.
+        pts = sob.random_base2(max(0, math.ceil(math.log2(n_initial))))[:n_initial]
+        for p in qmc.scale(pts, lo, hi):
+            search.objective(p)
+    step = float(initial_step_log10)
+    while step >= xatol_log10:
+        key_before = search.best_key
+        _local_run(search, method, search.best_x.copy(), step, xatol_log10)
+        if not search.best_key < key_before:
+            step /= 2.0  # no gain from this restart: look closer
+    return "converged (step below xatol_log10)"
+
+
 def tune_weights(
     evaluate: Callable[[dict[str, float]], object],
     spec: TuningSpec,
@@ -403,151 +574,37 @@ def tune_weights(
     lo, hi = b[:, 0], b[:, 1]
     if not np.all(np.isfinite(x0)) or np.any(x0 < lo) or np.any(x0 > hi):
         raise InputError("tune_weights", "start_log10", "inside bounds_log10", x0.tolist())
-    say = _logger(log)
-    tag = f"tuning {label}: " if label else "tuning: "
-
-    cache: dict[tuple, tuple[ObjectiveBreakdown, object]] = {}
-    history: list[tuple[dict[str, float], float]] = []
-    best = {"key": (True, True, math.inf), "x": x0, "bd": None, "metrics": None}
-    n_worst_terms = [1]
-    n_margins = [0]
-    next_log = [max(1, math.ceil(budget / 10))]
-
-    def weights_of(x) -> dict[str, float]:
-        return {n: float(10.0 ** v) for n, v in zip(names, x, strict=True)}
-
-    def get(x) -> ObjectiveBreakdown:
-        x = np.clip(np.asarray(x, dtype=float), lo, hi)
-        key = tuple(np.round(x, 9))
-        if key in cache:
-            return cache[key][0]
-        if len(cache) >= budget:
-            raise _BudgetExhausted
-        w = weights_of(x)
-        try:
-            metrics = evaluate(w)
-            bd = objective(metrics, spec)
-        except InputError:
-            raise
-        except Exception as exc:
-            if on_error == "raise":
-                raise
-            # Worse than any response the loop produced: every term failed twice over; a
-            # rejection that says by how much (``excess`` >= 0, e.g. a spectral radius over
-            # its margin) is penalised in proportion, so the search can still walk out of it.
-            metrics = {"error": repr(exc)}
-            excess = float(getattr(exc, "excess", 0.0))
-            v = 2.0 * CAP * n_worst_terms[0] * (1.0 + 1e3 * max(excess, 0.0))
-            bd = ObjectiveBreakdown(CAP + spec.big_m * v, CAP, v, False, 0, 0, ())
-        n_worst_terms[0] = max(n_worst_terms[0], bd.n_terms)
-        if n_margins[0] == 0 and bd.terms:  # the constraint size, from the first success
-            n_margins[0] = constraint_margins(bd).size
-        cache[key] = (bd, metrics)
-        history.append((w, bd.objective))
-        # Lexicographic: spec met, then a response at all (not a failed evaluate), then J.
-        k = (not bd.spec_met, not bd.terms, bd.objective)
-        if k < best["key"]:
-            best.update(key=k, x=x.copy(), bd=bd, metrics=metrics)
-        n = len(cache)
-        if n >= next_log[0] or n == budget:
-            next_log[0] += max(1, math.ceil(budget / 10))
-            say(f"{tag}{n}/{budget} evaluations ({100.0 * n / budget:.0f} %), "
-                f"best J = {best['bd'].objective:.5g}, spec met: {best['bd'].spec_met}")
-        return bd
-
-    def f(x) -> float:
-        return get(x).objective
-
-    def margins(x) -> np.ndarray:
-        bd = get(x)
-        if not bd.terms:  # a penalised failure
-            return np.full(n_margins[0], CAP)
-        g = constraint_margins(bd)
-        if g.size != n_margins[0]:
-            raise InputError("evaluate()", "result", f"the same {n_margins[0]} constraint "
-                             "margins on every call", f"{g.size}")
-        return g
-
-    say(f"{tag}start, method {method}, budget {budget} evaluations, seed {seed}")
+    search = _Search(evaluate, spec, names, lo, hi, x0, budget, on_error, _logger(log),
+                     f"tuning {label}: " if label else "tuning: ")
+    search.say(f"{search.tag}start, method {method}, budget {budget} evaluations, seed {seed}")
     message = "budget exhausted"
     try:
-        start_bd = get(x0)
-        start_objective = start_bd.objective
-        if method == "differential_evolution":
-            d = len(names)
-            popsize = max(2, math.ceil(max(n_initial, 2 * d) / d))
-            optimize.differential_evolution(
-                f, list(zip(lo, hi, strict=True)), seed=seed, polish=False, init="sobol",
-                popsize=popsize, maxiter=10 * budget, x0=x0, tol=0.0, atol=0.0)
-            message = "differential evolution ended"
-        else:
-            if n_initial > 0:
-                sob = qmc.Sobol(d=len(names), scramble=True, seed=seed)
-                # random_base2 keeps Sobol's balance; only the first n_initial are used.
-                pts = sob.random_base2(max(0, math.ceil(math.log2(n_initial))))[:n_initial]
-                for p in qmc.scale(pts, lo, hi):
-                    f(p)
-            step = float(initial_step_log10)
-            while step >= xatol_log10:
-                x_start = best["x"].copy()
-                key_before = best["key"]
-                if method == "nelder-mead":
-                    simplex = [x_start]
-                    for i in range(len(names)):
-                        v = x_start.copy()
-                        # Step inwards when the bound is closer than the step.
-                        v[i] = x_start[i] + step if x_start[i] + step <= hi[i] else max(
-                            x_start[i] - step, lo[i])
-                        simplex.append(v)
-                    optimize.minimize(
-                        f, x_start, method="Nelder-Mead", bounds=list(zip(lo, hi, strict=True)),
-                        options={"initial_simplex": np.array(simplex), "xatol": xatol_log10,
-                                 "fatol": 1e-6, "maxfev": 50 * budget, "maxiter": 50 * budget})
-                elif method == "cobyqa" and n_margins[0] == 0:
-                    # Nothing evaluated successfully yet: no constraint size; use J unconstrained.
-                    optimize.minimize(
-                        f, x_start, method="COBYQA", bounds=list(zip(lo, hi, strict=True)),
-                        options={"initial_tr_radius": step, "final_tr_radius": xatol_log10,
-                                 "maxfev": 50 * budget, "maxiter": 50 * budget})
-                elif method == "cobyqa":
-                    # Constrained form: min E s.t. every signed margin <= 0, inside the bounds.
-                    optimize.minimize(
-                        lambda x: get(x).tracking_error, x_start, method="COBYQA",
-                        bounds=list(zip(lo, hi, strict=True)),
-                        constraints=[optimize.NonlinearConstraint(margins, -np.inf, 0.0)],
-                        options={"initial_tr_radius": step, "final_tr_radius": xatol_log10,
-                                 "maxfev": 50 * budget, "maxiter": 50 * budget})
-                else:
-                    optimize.minimize(
-                        f, x_start, method="Powell", bounds=list(zip(lo, hi, strict=True)),
-                        options={"xtol": xatol_log10, "ftol": 1e-6, "maxfev": 50 * budget,
-                                 "direc": np.eye(len(names)) * step})
-                if not best["key"] < key_before:
-                    step /= 2.0  # no gain from this restart: look closer
-            message = "converged (step below xatol_log10)"
+        start_bd = search.breakdown(x0)
+        message = _run(search, method, x0, seed, n_initial, initial_step_log10, xatol_log10)
     except _BudgetExhausted:
         pass
 
-    bd = best["bd"]
+    bd = search.best_breakdown
     if bd.n_terms == 0:
         message += "; no valid step in any evaluation (all zero-size or failed)"
-    say(f"{tag}done after {len(cache)} evaluations: J = {bd.objective:.5g} "
-        f"(start {start_objective:.5g}), tracking {bd.tracking_error:.4g}, "
-        f"violation {bd.violation:.4g}, spec met: {bd.spec_met}; {message}")
-    x = best["x"]
+    search.say(f"{search.tag}done after {search.n_evaluations} evaluations: "
+               f"J = {bd.objective:.5g} (start {start_bd.objective:.5g}), "
+               f"tracking {bd.tracking_error:.4g}, violation {bd.violation:.4g}, "
+               f"spec met: {bd.spec_met}; {message}")
+    x = search.best_x
     return TuningResult(
-        weights=weights_of(x),
+        weights=search.weights_of(x),
         weights_log10={n: float(v) for n, v in zip(names, x, strict=True)},
-        metrics=best["metrics"],
+        metrics=search.best_metrics,
         breakdown=bd,
         objective=bd.objective,
         tracking_error=bd.tracking_error,
         violation=bd.violation,
         spec_met=bd.spec_met,
-        n_evaluations=len(cache),
-        history=history,
-        start_weights=weights_of(x0),
-        start_objective=start_objective,
+        n_evaluations=search.n_evaluations,
+        history=search.history,
+        start_weights=search.weights_of(x0),
+        start_objective=start_bd.objective,
         start_spec_met=start_bd.spec_met,
         method=method,
         seed=int(seed),
