@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from airpath.calibration import CASES, OUTPUT_NAMES, empty_region_row, mpc_weights
+from airpath.calibration import CASES, OUTPUT_NAMES, mpc_weights
+from airpath.tuning.pair import empty_region_row
 
 
 def test_x_egr_weight_follows_the_priority_and_scale():

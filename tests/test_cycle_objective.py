@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from airpath.calibration import integral_controllable, limit_t90_targets
+from airpath.calibration import limit_t90_targets
 from airpath.errors import InputError
 from airpath.lpv import LocalModel
 from airpath.tuning import Evaluation, TuningSpec, objective
@@ -20,6 +20,7 @@ from airpath.tuning.cycle_score import (
 )
 from airpath.tuning.metrics import step_metrics
 from airpath.tuning.search import constraint_margins
+from airpath.tuning.stability import integral_controllable
 
 DT = 0.02
 

@@ -11,11 +11,11 @@ certified weights settle (docs/mpc-stability-certificate.md).
 import numpy as np
 import pytest
 
-from airpath.calibration import closed_loop_radius, plant_linearizations, stability_margin
 from airpath.closed_loop import actuator_travel, run_closed_loop, step_trajectory
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.engine.steady_state import equilibrium
 from airpath.mpc import DEFAULT_OSQP, MPCConfig, MPCWeights
+from airpath.tuning.stability import closed_loop_radius, plant_linearizations, stability_margin
 
 pytestmark = pytest.mark.slow
 SPEED, LOW, HIGH = 2000.0, 30.0, 60.0

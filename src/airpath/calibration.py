@@ -3,7 +3,9 @@ down from the nominal fuel at a region's representative points, with the Case II
 MPC of one model and the feed-forward and set-point maps; metrics against the desired G(z).
 
 Any controller with the harness protocol can be calibrated the same way (``make_controller``),
-which is how the PI baseline gets the same procedure and specification as the MPC.
+which is how the PI baseline gets the same procedure and specification as the MPC. The
+stability certificate of a candidate is airpath.tuning.stability; one (controller family,
+region) run from loaded inputs to its table row is airpath.tuning.pair.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from airpath.tuning.metrics import StepMetrics, step_metrics_from_table
 from airpath.tuning.regions import OperatingPoint
 from airpath.tuning.response import DesiredResponse
 from airpath.tuning.search import TuningResult
+from airpath.tuning.stability import UnstableLoop, closed_loop_radius, stability_margin
 
 CASES = ("rise", "fall")
 OUTPUT_NAMES = ("p_im", "x_egr")
@@ -97,67 +100,6 @@ def step_response_metrics(df: pd.DataFrame, desired: dict[str, DesiredResponse],
     min_step = min_step or {}
     return {o: step_metrics_from_table(df, o, desired[o], t_step_s=0.0,
                                        min_step=min_step.get(o)) for o in OUTPUT_NAMES}
-
-
-class UnstableLoop(RuntimeError):
-    """The stability certificate rejected a weight set; ``excess`` = radius - margin (the
-    search penalises it in proportion)."""
-
-    def __init__(self, message: str, excess: float):
-        super().__init__(message)
-        self.excess = float(excess)
-
-
-def plant_linearizations(params: EngineParams, maps: OperatingMaps, points, dt_s: float,
-                         substeps: int) -> list:
-    """The Case II plant's own discrete-time linearization (airpath.engine.linearize) at the
-    feed-forward equilibrium of each point ((speed [rpm], fuel [mm^3]) pairs or
-    OperatingPoints)."""
-    from airpath.engine.linearize import discrete_linearization
-    from airpath.engine.simulate import Plant
-
-    plant = Plant(params, transient=True, dt_s=dt_s, substeps=substeps)
-    out = []
-    for pt in points:
-        s, f = (pt.speed_rpm, pt.fuel_mm3) if hasattr(pt, "speed_rpm") else pt
-        look = maps.lookup(s, f)
-        ue, uv = float(look["u_egr_pct"]), float(look["u_vgt_pct"])
-        x_ss = equilibrium(params, s, f, ue, uv).x
-        out.append(discrete_linearization(plant, x_ss, s, f, ue, uv))
-    return out
-
-
-def closed_loop_radius(controller: Controller, linearizations) -> float:
-    """The largest spectral radius of the MPC's unconstrained feedback (estimator included,
-    `RateBasedMPC.linear_feedback`) closed around each plant linearization; NaN for a
-    controller without an MPC."""
-    from airpath.control.certificate import closed_loop_spectral_radius
-
-    mpc = getattr(controller, "mpc", None)
-    if mpc is None or not linearizations:
-        return float("nan")
-    return max(closed_loop_spectral_radius(lin.F, lin.G, lin.C,
-                                           *mpc.linear_feedback(lin.speed_rpm, lin.fuel_mm3))
-               for lin in linearizations)
-
-
-def integral_controllable(lin, model_gain: np.ndarray) -> bool:
-    """Whether offset-free control designed on a model with steady-state gain ``model_gain``
-    (2, >= 2; the EGR and VGT columns are used) can be stable on the plant linearization
-    ``lin``: every eigenvalue of G_plant(0) G_model(0)^-1 has a positive real part (integral
-    controllability; with one negative, no offset-free loop on this model is stable there,
-    whatever its weights)."""
-    n = lin.F.shape[0]
-    g_plant = lin.C @ np.linalg.solve(np.eye(n) - lin.F, lin.G)
-    g_model = np.asarray(model_gain, float)[:, :2]
-    if abs(np.linalg.det(g_model)) < 1e-300:
-        return False
-    return bool(np.all(np.linalg.eigvals(g_plant @ np.linalg.inv(g_model)).real > 0))
-
-
-def stability_margin(slowest_mode_s: float, dt_s: float) -> float:
-    """The spectral radius a loop must stay below: a mode of time constant slowest_mode_s."""
-    return float(np.exp(-dt_s / slowest_mode_s))
 
 
 def make_evaluate(params: EngineParams, cases: list[StepCase],
@@ -248,75 +190,6 @@ def limit_t90_targets(limits: pd.DataFrame | None, points: list[OperatingPoint],
     return out
 
 
-def result_row(model: str, region: int, result: TuningResult,
-               points: list[OperatingPoint], spec=None) -> dict:
-    """One row of results/tuning/weights.parquet: weights, achieved worst-case response times
-    and overshoots over the representative points, spec_met (every scored step within the
-    plain ``spec``: t90 and overshoot), meets_spec_or_limit (within the search's spec, whose t90
-    targets are relaxed where the plant's response limit cannot reach the spec), the cycle
-    windows' statistics and search statistics."""
-    from airpath.tuning.search import Evaluation, objective
-
-    row = {"model": model, "region": int(region)}
-    row.update(result.weights)
-    metrics = result.metrics
-    cycle = None
-    if isinstance(metrics, Evaluation):
-        metrics, cycle = metrics.steps, metrics.cycle
-    for o in OUTPUT_NAMES:
-        for case in CASES:
-            ms = [p[o][case] for p in metrics if case in p[o]] if isinstance(
-                metrics, list) else []
-            valid = [m for m in ms if m.valid]
-            row[f"t90_{o}_{case}_s"] = max((m.t90_s for m in valid), default=np.nan)
-            row[f"overshoot_{o}_{case}_pct"] = max((m.overshoot_pct for m in valid),
-                                                   default=np.nan)
-            row[f"sse_{o}_{case}_pct"] = max((abs(m.steady_state_error_pct) for m in valid),
-                                             default=np.nan)
-    responded = isinstance(metrics, list)
-    spec_met = bool(result.spec_met)
-    if spec is not None and responded:
-        spec_met = bool(objective(metrics, spec).spec_met)
-    row.update(spec_met=spec_met, meets_spec_or_limit=bool(result.spec_met and responded),
-               objective=float(result.objective),
-               tracking_error=float(result.tracking_error), violation=float(result.violation),
-               cycle_cost=float(result.breakdown.cycle_cost),
-               start_objective=float(result.start_objective),
-               start_spec_met=bool(result.start_spec_met),
-               n_evaluations=int(result.n_evaluations), method=result.method,
-               points=";".join(f"{p.speed_rpm:g}/{p.fuel_mm3:g}" for p in points))
-    row.update(cycle_row(cycle.stats if cycle is not None else None))
-    return row
-
-
-def limit_columns(limits: pd.DataFrame | None, points: list[OperatingPoint]) -> dict:
-    """The response limit beside the controller's worst case: ``t90_limit_{o}_{case}_s``, the
-    largest limit t90 over the representative points (NaN without a step there)."""
-    row = {}
-    for o in OUTPUT_NAMES:
-        for case in CASES:
-            vals = []
-            if limits is not None and not limits.empty:
-                for pt in points:
-                    sel = limits[np.isclose(limits["speed_rpm"], pt.speed_rpm)
-                                 & np.isclose(limits["fuel_mm3"], pt.fuel_mm3)
-                                 & (limits["output"] == o) & (limits["case"] == case)]
-                    vals += [float(v) for v in sel["t90_s"] if not np.isnan(v)]
-            row[f"t90_limit_{o}_{case}_s"] = max(vals) if vals else np.nan
-    return row
-
-
-CYCLE_COLUMNS = ("e_p_im_bar", "e_x_egr", "travel_egr_pct_per_s", "travel_vgt_pct_per_s",
-                 "ff_e_p_im_bar", "ff_e_x_egr", "ff_travel_egr_pct_per_s",
-                 "ff_travel_vgt_pct_per_s", "n_in_region")
-
-
-def cycle_row(stats: dict | None) -> dict:
-    """The cycle windows' statistics as weights-table columns (``cycle_`` prefix; NaN without
-    windows or without a response)."""
-    return {f"cycle_{k}": float(stats[k]) if stats else np.nan for k in CYCLE_COLUMNS}
-
-
 def mpc_weights(search_values: dict[str, float], x_egr_scale: float,
                 p_im_scale_bar: float = 0.1):
     """MPCWeights from the calibration's search parameters: q_p_im [1/bar^2] (searched, or
@@ -332,22 +205,6 @@ def mpc_weights(search_values: dict[str, float], x_egr_scale: float,
     return MPCWeights(q_p_im=q, q_x_egr=q * float(search_values["x_egr_priority"])
                       * float(x_egr_scale) ** 2, r_egr=float(search_values["r_egr"]),
                       r_vgt=float(search_values["r_vgt"]))
-
-
-def empty_region_row(model: str, region: int, start: dict[str, float]) -> dict:
-    """The weights.parquet row of a region without any grid point: the start values, NaN
-    metrics, not tuned (same columns and types as result_row)."""
-    row = {"model": model, "region": int(region), **start}
-    for o in OUTPUT_NAMES:
-        for case in CASES:
-            for key in (f"t90_{o}_{case}_s", f"overshoot_{o}_{case}_pct", f"sse_{o}_{case}_pct"):
-                row[key] = np.nan
-    row.update(spec_met=False, meets_spec_or_limit=False, objective=np.nan,
-               tracking_error=np.nan, violation=np.nan, cycle_cost=np.nan,
-               start_objective=np.nan, start_spec_met=False, n_evaluations=0, method="none",
-               points="none")
-    row.update(cycle_row(None))
-    return row
 
 
 def desired_responses(desired_cfg: dict, dt_s: float) -> dict[str, DesiredResponse]:

@@ -122,21 +122,40 @@ rule figure_regions:
         "../scripts/figure_regions.py"
 
 
-rule figure_tuning_example:
+rule tuning_example:
     input:
         parameters=config["engine"]["parameters_file"],
         steady_state=res("plant/steady_state.parquet"),
         regions=res("tuning/regions.parquet"),
         weights=res("tuning/weights.parquet"),
-        lpv=expand(res("lpv/model_{model}.parquet"), model=MODELS),
+        lpv=res(f"lpv/model_{config['tuning']['example_point']['model']}.parquet"),
+    output:
+        res("tuning/example.parquet"),
+    params:
+        engine=canonical(config["engine"]),
+        numerics=canonical(config["numerics"]),
+        mpc=canonical(config["mpc"]),
+        tuning=canonical(config["tuning"]),
+    resources:
+        mem_mb=1000,
+        runtime=20,
+    log:
+        res("logs/tuning/example.log"),
+    conda:
+        "../envs/airpath.yaml"
+    script:
+        "../scripts/tuning_example.py"
+
+
+rule figure_tuning_example:
+    input:
+        res("tuning/example.parquet"),
     output:
         png=report(res("figures/tuning_example.png"), caption="../report/tuning.rst",
                    category="Calibration"),
         pdf=res("figures/tuning_example.pdf"),
     params:
-        engine=canonical(config["engine"]),
         numerics=canonical(config["numerics"]),
-        mpc=canonical(config["mpc"]),
         tuning=canonical(config["tuning"]),
     log:
         res("logs/figures/tuning_example.log"),

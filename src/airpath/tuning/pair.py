@@ -1,0 +1,284 @@
+"""One (controller family, region) calibration from loaded inputs to its table row: the
+experiment of the tune_pair (MPC of model A, B or C) and tune_pi (the PI baseline) rules.
+
+The search and its fuel-step and cycle experiment are airpath.calibration.tune_region; here
+the candidates are built (through airpath.control.factory.build_controller, with the
+candidate's values everywhere: a step may leave the region), the MPC's stability certificate
+is set up at every grid node of the region where the model allows offset-free control
+(airpath.tuning.stability), and the result becomes one row of tuning/pairs/{model}_{region}
+(gathered into tuning/weights.parquet) or tuning/pi/{region}.parquet.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict
+
+import numpy as np
+import pandas as pd
+
+from airpath.calibration import (
+    CASES,
+    OUTPUT_NAMES,
+    mpc_weights,
+    prepare_cycle_windows,
+    search_order,
+    tune_region,
+    tuning_spec,
+)
+from airpath.control.base import Controller
+from airpath.control.factory import build_controller
+from airpath.engine.params import EngineParams
+from airpath.engine.torque import OperatingMaps
+from airpath.errors import InputError
+from airpath.lpv import LPVModel
+from airpath.mpc import MPCConfig, MPCWeights
+from airpath.tuning.cycle_score import CycleObjectiveConfig
+from airpath.tuning.regions import OperatingPoint, RegionTable, representative_points
+from airpath.tuning.search import Evaluation, TuningResult, objective
+from airpath.tuning.stability import (
+    closed_loop_radius,
+    integral_controllable,
+    plant_linearizations,
+    stability_margin,
+)
+
+FAMILIES = ("mpc_A", "mpc_B", "mpc_C", "pi")
+
+
+def single_region_table(regions: RegionTable, region: int) -> RegionTable:
+    """The grid of ``regions`` with every node in ``region``: a controller on it uses the one
+    region's weights wherever the operating point goes."""
+    return RegionTable(regions.speed_grid_rpm, regions.fuel_grid_mm3,
+                       np.full(regions.regions.shape, int(region)))
+
+
+def region_mpc(family: str, region: int, weights: MPCWeights, single_region: RegionTable,
+               lpv: LPVModel, mpc_cfg: MPCConfig) -> Controller:
+    """The MPC ``family`` ("mpc_A", ...) with ``weights`` for ``region``, on a
+    `single_region_table` (so at every operating point)."""
+    row = {"model": family.removeprefix("mpc_"), "region": int(region), **asdict(weights)}
+    return build_controller(family, lpv=lpv, weights=pd.DataFrame([row]), regions=single_region,
+                            mpc_cfg=mpc_cfg)
+
+
+class RegionCandidates:
+    """Callable: the search's values {name: linear value} -> the candidate controller.
+
+    MPC families take the parameters of airpath.calibration.mpc_weights (tuning_cfg's
+    x_egr_scale, p_im_scale_bar); "pi" takes the gains kp_vgt, ki_vgt, kp_egr, ki_egr.
+    mpc: the config's mpc section (for the PI only u_min, u_max [%] are read).
+    """
+
+    def __init__(self, family: str, region: int, regions: RegionTable, tuning_cfg: dict,
+                 mpc: dict, dt_s: float, lpv: LPVModel | None = None,
+                 mpc_cfg: MPCConfig | None = None):
+        if family not in FAMILIES:
+            raise InputError("tune_pair", "family", f"one of {FAMILIES}", family)
+        self.family = family
+        self.region = int(region)
+        self.regions = single_region_table(regions, region)   # once, not per candidate
+        self.x_egr_scale = tuning_cfg["x_egr_scale"]
+        self.p_im_scale_bar = tuning_cfg["p_im_scale_bar"]
+        self.mpc = mpc
+        self.dt_s = dt_s
+        self.lpv, self.mpc_cfg = lpv, mpc_cfg
+
+    def weights(self, values: dict[str, float]) -> MPCWeights:
+        """The MPC weights of the search values."""
+        return mpc_weights(values, self.x_egr_scale, self.p_im_scale_bar)
+
+    def __call__(self, values: dict[str, float]) -> Controller:
+        if self.family == "pi":
+            gains = pd.DataFrame([{"region": self.region, **values}])
+            return build_controller("pi", pi_gains=gains, regions=self.regions, dt_s=self.dt_s,
+                                    u_min=self.mpc["u_min"], u_max=self.mpc["u_max"])
+        return region_mpc(self.family, self.region, self.weights(values), self.regions,
+                          self.lpv, self.mpc_cfg)
+
+
+def certificate_linearizations(params: EngineParams, maps: OperatingMaps, regions: RegionTable,
+                               region: int, lpv: LPVModel, dt_s: float, substeps: int
+                               ) -> tuple[list, list[tuple[float, float]]]:
+    """(linearizations, excluded): the plant's linearizations at the region's grid nodes where
+    the model is integral-controllable, and the (speed [rpm], fuel [mm^3]) nodes where it is
+    not (no offset-free loop on it is stable there: left out of the certificate)."""
+    frame = regions.to_frame()
+    nodes = frame.loc[frame["region"] == region, ["speed_rpm", "fuel_mm3"]]
+    lins, excluded = [], []
+    for lin in plant_linearizations(params, maps, list(nodes.itertuples(index=False, name=None)),
+                                    dt_s, substeps):
+        if integral_controllable(lin, lpv.at(lin.speed_rpm, lin.fuel_mm3).dc_gain()):
+            lins.append(lin)
+        else:
+            excluded.append((lin.speed_rpm, lin.fuel_mm3))
+    return lins, excluded
+
+
+def certificate_columns(candidates: RegionCandidates, values: dict[str, float], lins,
+                        excluded, slowest_mode_s: float) -> dict:
+    """The MPC's columns of the row: q_p_im, q_x_egr [as searched], the certified radius (NaN
+    without linearizations), the margin, certified, and the excluded nodes."""
+    w = candidates.weights(values)
+    radius = closed_loop_radius(candidates(values), lins) if lins else np.nan
+    margin = stability_margin(slowest_mode_s, candidates.dt_s)
+    # Certified: stable with the margin at every grid point of the region where the model
+    # allows offset-free control at all.
+    return {"q_p_im": w.q_p_im, "q_x_egr": w.q_x_egr,
+            "closed_loop_spectral_radius_max": radius, "stability_margin": margin,
+            "certified": bool(radius < margin),
+            "certificate_excluded": ";".join(f"{s:g}/{f:g}" for s, f in excluded) or "none"}
+
+
+def tune_pair(family: str, region: int, *, params: EngineParams, maps: OperatingMaps,
+              regions: RegionTable, cycle: pd.DataFrame, limits: pd.DataFrame,
+              tuning_cfg: dict, numerics: dict, mpc: dict, evaluation_window_s: float,
+              lpv_table: pd.DataFrame | None = None, lpv_source: str = "LPV table",
+              log: logging.Logger | None = None) -> dict:
+    """The row of one (family, region) calibration.
+
+    family: "mpc_A" | "mpc_B" | "mpc_C" (needs lpv_table, the model's LPV artefact) or "pi".
+    cycle: the tuning cycle's trajectory; limits: the region's response limits; tuning_cfg:
+    the family's tuning section (start_log10 and bounds_log10 under "search" for the MPC, "pi"
+    for the PI); numerics: dt_control_s [s], substeps; mpc: the config's mpc section (for the
+    PI its bounds u_min, u_max, x_min, x_max). A region without a grid node keeps the start
+    values (empty_region_row).
+    """
+    log = log or logging.getLogger(__name__)
+    tun, dt, substeps = tuning_cfg, numerics["dt_control_s"], numerics["substeps"]
+    points = representative_points(regions, region, tun["points_per_region"])
+    lpv = cfg = None
+    if family == "pi":
+        start, bounds = tun["pi"]["start_log10"], tun["pi"]["bounds_log10"]
+    else:
+        start, bounds = tun["search"]["start_log10"], tun["search"]["bounds_log10"]
+        if lpv_table is None:
+            raise InputError("tune_pair", "lpv_table", f"the LPV table of {family}", "none")
+        cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
+        lpv = LPVModel.from_table(lpv_table, source=lpv_source, structure=cfg.structure)
+    candidates = RegionCandidates(family, region, regions, tun, mpc, dt, lpv, cfg)
+    model = family.removeprefix("mpc_")
+    slowest_mode_s = tun["certificate"]["slowest_mode_s"]
+
+    if not points:
+        log.info("region %d has no grid point: nothing to tune, start values kept", region)
+        row = empty_region_row(model, region, {k: 10.0 ** start[k] for k in search_order(start)})
+        row.update(limit_columns(None, []))
+        if family != "pi":
+            row.update(certificate_columns(candidates, row, (), (), slowest_mode_s))
+        return row
+    log.info("%s, region %d, points %s", family, region,
+             [(p.speed_rpm, p.fuel_mm3) for p in points])
+    lins, excluded = (), []
+    if family != "pi":   # the certificate is checked at every grid point of the region
+        lins, excluded = certificate_linearizations(params, maps, regions, region, lpv, dt,
+                                                    substeps)
+        if excluded:
+            log.warning("model %s is not integral-controllable at %s (the sign of its "
+                        "steady-state gain determinant differs from the plant's): no "
+                        "offset-free loop on it is stable there; left out of the certificate",
+                        model, excluded)
+        log.info("certificate at %d grid points (margin %.6f)", len(lins),
+                 stability_margin(slowest_mode_s, dt))
+
+    cycle_cfg = CycleObjectiveConfig.from_config(tun["cycle"], evaluation_window_s)
+    region_of_sample = np.array([regions.lookup(s, f) for s, f in
+                                 zip(cycle["speed_rpm"], cycle["fuel_mm3"], strict=True)])
+    windows = prepare_cycle_windows(params, cycle, region_of_sample, region, cycle_cfg, dt,
+                                    substeps)
+    log.info("cycle windows (%s %g-%g s): %s", cycle_cfg.cycle, *cycle_cfg.segment_s,
+             [(w.start_s, int(w.in_region.sum())) for w in windows])
+    result = tune_region(params, maps, points, candidates, tun, dict(start), dict(bounds),
+                         dt, substeps, log=log, label=f"{family} region {region}",
+                         linearizations=lins, limits=limits, cycle_windows=windows,
+                         cycle_cfg=cycle_cfg, x_bounds=(mpc["x_min"], mpc["x_max"]))
+    row = result_row(model, region, result, points, spec=tuning_spec(tun))
+    row.update(limit_columns(limits, points))
+    if family != "pi":
+        row.update(certificate_columns(candidates, result.weights, lins, excluded,
+                                       slowest_mode_s))
+    log.info("result: %s", row)
+    return row
+
+
+def result_row(model: str, region: int, result: TuningResult,
+               points: list[OperatingPoint], spec=None) -> dict:
+    """One row of results/tuning/weights.parquet: weights, achieved worst-case response times
+    and overshoots over the representative points, spec_met (every scored step within the
+    plain ``spec``: t90 and overshoot), meets_spec_or_limit (within the search's spec, whose t90
+    targets are relaxed where the plant's response limit cannot reach the spec), the cycle
+    windows' statistics and search statistics."""
+    row = {"model": model, "region": int(region)}
+    row.update(result.weights)
+    metrics = result.metrics
+    cycle = None
+    if isinstance(metrics, Evaluation):
+        metrics, cycle = metrics.steps, metrics.cycle
+    for o in OUTPUT_NAMES:
+        for case in CASES:
+            ms = [p[o][case] for p in metrics if case in p[o]] if isinstance(
+                metrics, list) else []
+            valid = [m for m in ms if m.valid]
+            row[f"t90_{o}_{case}_s"] = max((m.t90_s for m in valid), default=np.nan)
+            row[f"overshoot_{o}_{case}_pct"] = max((m.overshoot_pct for m in valid),
+                                                   default=np.nan)
+            row[f"sse_{o}_{case}_pct"] = max((abs(m.steady_state_error_pct) for m in valid),
+                                             default=np.nan)
+    responded = isinstance(metrics, list)
+    spec_met = bool(result.spec_met)
+    if spec is not None and responded:
+        spec_met = bool(objective(metrics, spec).spec_met)
+    row.update(spec_met=spec_met, meets_spec_or_limit=bool(result.spec_met and responded),
+               objective=float(result.objective),
+               tracking_error=float(result.tracking_error), violation=float(result.violation),
+               cycle_cost=float(result.breakdown.cycle_cost),
+               start_objective=float(result.start_objective),
+               start_spec_met=bool(result.start_spec_met),
+               n_evaluations=int(result.n_evaluations), method=result.method,
+               points=";".join(f"{p.speed_rpm:g}/{p.fuel_mm3:g}" for p in points))
+    row.update(cycle_row(cycle.stats if cycle is not None else None))
+    return row
+
+
+def limit_columns(limits: pd.DataFrame | None, points: list[OperatingPoint]) -> dict:
+    """The response limit beside the controller's worst case: ``t90_limit_{o}_{case}_s``, the
+    largest limit t90 over the representative points (NaN without a step there)."""
+    row = {}
+    for o in OUTPUT_NAMES:
+        for case in CASES:
+            vals = []
+            if limits is not None and not limits.empty:
+                for pt in points:
+                    sel = limits[np.isclose(limits["speed_rpm"], pt.speed_rpm)
+                                 & np.isclose(limits["fuel_mm3"], pt.fuel_mm3)
+                                 & (limits["output"] == o) & (limits["case"] == case)]
+                    vals += [float(v) for v in sel["t90_s"] if not np.isnan(v)]
+            row[f"t90_limit_{o}_{case}_s"] = max(vals) if vals else np.nan
+    return row
+
+
+CYCLE_COLUMNS = ("e_p_im_bar", "e_x_egr", "travel_egr_pct_per_s", "travel_vgt_pct_per_s",
+                 "ff_e_p_im_bar", "ff_e_x_egr", "ff_travel_egr_pct_per_s",
+                 "ff_travel_vgt_pct_per_s", "n_in_region")
+
+
+def cycle_row(stats: dict | None) -> dict:
+    """The cycle windows' statistics as weights-table columns (``cycle_`` prefix; NaN without
+    windows or without a response)."""
+    return {f"cycle_{k}": float(stats[k]) if stats else np.nan for k in CYCLE_COLUMNS}
+
+
+def empty_region_row(model: str, region: int, start: dict[str, float]) -> dict:
+    """The weights.parquet row of a region without any grid point: the start values, NaN
+    metrics, not tuned (same columns and types as result_row)."""
+    row = {"model": model, "region": int(region), **start}
+    for o in OUTPUT_NAMES:
+        for case in CASES:
+            for key in (f"t90_{o}_{case}_s", f"overshoot_{o}_{case}_pct", f"sse_{o}_{case}_pct"):
+                row[key] = np.nan
+    row.update(spec_met=False, meets_spec_or_limit=False, objective=np.nan,
+               tracking_error=np.nan, violation=np.nan, cycle_cost=np.nan,
+               start_objective=np.nan, start_spec_met=False, n_evaluations=0, method="none",
+               points="none")
+    row.update(cycle_row(None))
+    return row
