@@ -58,7 +58,7 @@ def test_mpc_candidate_is_the_one_weight_set_everywhere():
 
 def test_pi_candidate_is_the_one_gain_set_everywhere():
     lpv = synthetic_lpv(3, 3, seed=3)
-    cand = RegionCandidates("pi", 5, TABLE, TUNING, BOUNDS, 0.02)
+    cand = RegionCandidates("pi", 5, TABLE, {}, BOUNDS, 0.02)   # no MPC scales needed
     direct = GainScheduledPI({5: PIGains(**GAINS)}, dt_s=0.02, u_min=BOUNDS["u_min"],
                              u_max=BOUNDS["u_max"])
     np.testing.assert_array_equal(drive(cand(GAINS), lpv), drive(direct, lpv))
@@ -72,10 +72,13 @@ def test_unknown_family_is_refused():
 def empty_run(family, **kw):
     # Region 3 has no node on this grid: nothing is simulated, so no plant or cycle is needed.
     table = RegionTable(SPEEDS, FUELS, [[1, 2, 2], [1, 2, 2], [4, 5, 6]])
-    tuning = {**TUNING, "points_per_region": 2, "certificate": {"slowest_mode_s": 100.0},
-              "search": {"start_log10": {"r_vgt": 0.0, "x_egr_priority": -1.0, "r_egr": 1.0},
-                         "bounds_log10": {}},
-              "pi": {"start_log10": {k: 1.0 for k in GAINS}, "bounds_log10": {}}}
+    # As the rules pass it: the PI's tuning section has no certificate.
+    tuning = {**TUNING, "points_per_region": 2, "pi": {"start_log10": {k: 1.0 for k in GAINS},
+                                                       "bounds_log10": {}}}
+    if family != "pi":
+        tuning.update(certificate={"slowest_mode_s": 100.0},
+                      search={"start_log10": {"r_vgt": 0.0, "x_egr_priority": -1.0,
+                                              "r_egr": 1.0}, "bounds_log10": {}})
     return tune_pair(family, 3, params=None, maps=None, regions=table, cycle=None, limits=None,
                      tuning_cfg=tuning, numerics={"dt_control_s": 0.02, "substeps": 4},
                      mpc={**BOUNDS, "x_min": [0.5, 0.0], "x_max": [4.0, 0.6],

@@ -32,8 +32,9 @@ UPSTREAM = {"steady_state", "cycle", "step_comparison", "figure_step_comparison"
             "excitation", "identify", "lpv", "validate",
             "figure_ident_point", "figure_validation", "regions", "figure_regions"}
 # What an MPC change must reach: tuning, closed loop, its tables and figures.
-MPC_STAGE = {"tune_pair", "tuning_weights", "figure_tuning_example", "closed_loop",
-             "closed_loop_table", "figure_closed_loop", "tip_in_out", "figure_tip_in_out", "all"}
+MPC_STAGE = {"tune_pair", "tuning_weights", "tuning_example", "figure_tuning_example",
+             "closed_loop", "closed_loop_table", "figure_closed_loop", "tip_in_out",
+             "figure_tip_in_out", "all"}
 NO_CODE_TRIGGER = ["mtime", "params", "input", "software-env"]
 
 JOB = re.compile(r"^(?:local)?(?:rule|checkpoint) (?P<rule>[A-Za-z_]\w*):\s*$")

@@ -2,6 +2,8 @@
 the six calibration regions and the automatic per-region weight search.
 
 Pure functions: the closed-loop harness is passed in as a callable to :func:`tune_weights`.
+The study's closed-loop experiments on top of it (airpath.calibration) are in ``pair`` (one
+controller family in one region) and ``example`` (the tuning example); not imported here.
 """
 
 from airpath.tuning.metrics import (

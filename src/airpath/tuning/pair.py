@@ -78,8 +78,9 @@ class RegionCandidates:
         self.family = family
         self.region = int(region)
         self.regions = single_region_table(regions, region)   # once, not per candidate
-        self.x_egr_scale = tuning_cfg["x_egr_scale"]
-        self.p_im_scale_bar = tuning_cfg["p_im_scale_bar"]
+        mpc_family = family != "pi"
+        self.x_egr_scale = tuning_cfg["x_egr_scale"] if mpc_family else None
+        self.p_im_scale_bar = tuning_cfg["p_im_scale_bar"] if mpc_family else None
         self.mpc = mpc
         self.dt_s = dt_s
         self.lpv, self.mpc_cfg = lpv, mpc_cfg
@@ -117,8 +118,9 @@ def certificate_linearizations(params: EngineParams, maps: OperatingMaps, region
 
 def certificate_columns(candidates: RegionCandidates, values: dict[str, float], lins,
                         excluded, slowest_mode_s: float) -> dict:
-    """The MPC's columns of the row: q_p_im, q_x_egr [as searched], the certified radius (NaN
-    without linearizations), the margin, certified, and the excluded nodes."""
+    """The MPC's columns of the row: the weights q_p_im [1/bar^2] and q_x_egr [1/(-)^2] of the
+    search values, the largest certified spectral radius (NaN without linearizations), the
+    margin it must stay below, certified, and the excluded (speed/fuel) nodes."""
     w = candidates.weights(values)
     radius = closed_loop_radius(candidates(values), lins) if lins else np.nan
     margin = stability_margin(slowest_mode_s, candidates.dt_s)
@@ -158,7 +160,8 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
         lpv = LPVModel.from_table(lpv_table, source=lpv_source, structure=cfg.structure)
     candidates = RegionCandidates(family, region, regions, tun, mpc, dt, lpv, cfg)
     model = family.removeprefix("mpc_")
-    slowest_mode_s = tun["certificate"]["slowest_mode_s"]
+    # Only the MPC is certified (the PI rule's tuning section has no certificate).
+    slowest_mode_s = None if family == "pi" else tun["certificate"]["slowest_mode_s"]
 
     if not points:
         log.info("region %d has no grid point: nothing to tune, start values kept", region)

@@ -66,6 +66,7 @@ groups:
   response_limits_tip: tune
   tuning_weights: downstream
   pi_gains: downstream
+  tuning_example: downstream
   figure_tuning_example: downstream
   response_limits_table: downstream
   figure_response_limits: downstream
@@ -118,6 +119,6 @@ set-resources:
   tip_in_out:
     mem_mb: 1000
     runtime: 20
-  figure_tuning_example:
+  tuning_example:         # the tuning example's two closed loops
     mem_mb: 1000
     runtime: 20
