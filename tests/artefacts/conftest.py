@@ -141,7 +141,7 @@ class Study:
         out = ["plant/steady_state.parquet", "plant/step_thermal_comparison.parquet",
                "plant/turbine_efficiency_comparison.parquet",
                "excitation/case_I.parquet", "excitation/case_II.parquet",
-               "tuning/regions.parquet", "tuning/weights.parquet",
+               "tuning/regions.parquet", "tuning/weights.parquet", "tuning/example.parquet",
                "closed_loop/tip_in_out.parquet", "tables/tip_in_out.csv"]
         out += [f"ident/model_{m}.parquet" for m in MODELS]
         out += [f"lpv/model_{m}.parquet" for m in MODELS]

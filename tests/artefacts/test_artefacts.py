@@ -164,7 +164,7 @@ CHECKED = [
     r"validation/[a-z][a-z0-9_]*\.parquet", r"tables/model_validation_[a-z][a-z0-9_]*\.csv",
     r"tuning/regions\.parquet", r"tuning/pairs/[ABC]_[1-6]\.parquet", r"tuning/weights\.parquet",
     r"tuning/pi/[1-6]\.parquet", r"tuning/pi_gains\.parquet", r"tables/tuning_weights\.csv",
-    r"tables/tuning_pi_gains\.csv",
+    r"tables/tuning_pi_gains\.csv", r"tuning/example\.parquet",
     r"tuning/limits/([1-6]|tip)(_series)?\.parquet", r"tuning/response_limits\.parquet",
     r"tables/response_limits\.csv",
     r"closed_loop/[a-z][a-z0-9_]*/\w+\.parquet", r"tables/closed_loop_[a-z][a-z0-9_]*\.csv",
@@ -777,6 +777,35 @@ def test_tuning_tables_match_their_parquet(study, dag):
         assert np.allclose(a[names].to_numpy(float), b[names].to_numpy(float), rtol=1e-5), (
             f"{rel}: values differ from {src}")
         assert (a.spec_met.astype(bool) == b.spec_met.astype(bool)).all(), rel
+
+
+def test_tuning_example(study):
+    """The Fig. 8 closed loops: the start and the tuned weights of the example point's region
+    on the same fuel step (the calibration's, from the nominal fuel up)."""
+    rel = "tuning/example.parquet"
+    df = study.parquet(rel)
+    tun = study.config["tuning"]
+    ex = tun["example_point"]
+    check_columns(df, ["run", "model", "region"], rel)
+    assert list(dict.fromkeys(df.run)) == ["start weights", "tuned weights"], rel
+    assert (df.model == ex["model"]).all(), rel
+    # The region of the grid node nearest the point, per axis (a tie to the lower node).
+    regions = study.parquet("tuning/regions.parquet")
+    s = study.speeds[np.argmin(np.abs(np.asarray(study.speeds) - ex["speed_rpm"]))]
+    f = study.fuels[np.argmin(np.abs(np.asarray(study.fuels) - ex["fuel_mm3"]))]
+    assert (df.region == int(at_node(regions, s, f).region)).all(), rel
+    dt = study.config["numerics"]["dt_control_s"]
+    start, tuned = (g.drop(columns=["run", "model", "region"]).reset_index(drop=True)
+                    for _, g in df.groupby("run", sort=False))
+    for name, run in (("start", start), ("tuned", tuned)):
+        where = f"{rel} {name}"
+        check_closed_loop_run(run, study, where)
+        check_uniform_time(run.t_s, dt, where, t0=-tun["t_before_s"])
+        assert np.allclose(run.speed_rpm, ex["speed_rpm"]), where
+        assert np.isclose(run.fuel_mm3.iloc[0], ex["fuel_mm3"]), where
+        assert run.fuel_mm3.iloc[-1] > ex["fuel_mm3"], f"{where}: no step up"
+    for c in ("t_s", "fuel_mm3", "p_im_trg_bar", "x_egr_trg"):
+        assert np.array_equal(start[c], tuned[c]), f"{rel}: the runs' {c} differ"
 
 
 # -------------------------------------------------------------------------------------------
