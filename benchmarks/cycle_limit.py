@@ -26,13 +26,13 @@ import pandas as pd
 import yaml
 from scipy.optimize import least_squares
 
-from airpath.closed_loop import actuator_travel, tracking_errors
 from airpath.engine.model import OUT
 from airpath.engine.params import params_from_config
 from airpath.engine.simulate import Plant
 from airpath.engine.steady_state import equilibrium
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet
+from airpath.metrics import actuator_travel, tracking_errors
 from airpath.tuning.limits import _replicate
 
 HORIZON, COMMIT, BLOCK = 300, 200, 10   # samples of 20 ms: 6 s, 4 s, 0.2 s

@@ -161,18 +161,3 @@ def test_monte_carlo_is_reproducible_from_its_seed():
     delays = {d["x_egr_delay_samples"] for d in draws}
     assert delays == set(range(spec.x_egr_delay_max_samples + 1))
     assert max(abs(d["map_offset_bar"]) for d in draws) <= spec.map_offset_max_bar
-
-
-def test_actuator_travel_of_known_moves():
-    """A 10 % ramp up and back on EGR over 2 s and a single 4 % VGT step: 20 and 4 % over the
-    run's 2 s."""
-    import pandas as pd
-
-    from airpath.closed_loop import actuator_travel
-
-    t = np.arange(101) * 0.02
-    egr = 30.0 + 10.0 * (1.0 - np.abs(t - 1.0))
-    vgt = np.where(t > 0.5, 54.0, 50.0)
-    travel = actuator_travel(pd.DataFrame({"t_s": t, "u_egr_pct": egr, "u_vgt_pct": vgt}))
-    assert travel["travel_u_egr_pct_per_s"] == pytest.approx(20.0 / 2.0)
-    assert travel["travel_u_vgt_pct_per_s"] == pytest.approx(4.0 / 2.0)

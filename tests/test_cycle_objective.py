@@ -11,6 +11,7 @@ import pytest
 from airpath.calibration import integral_controllable, limit_t90_targets
 from airpath.errors import InputError
 from airpath.lpv import LocalModel
+from airpath.metrics import step_metrics
 from airpath.tuning import Evaluation, TuningSpec, objective
 from airpath.tuning.cycle_score import (
     CycleObjectiveConfig,
@@ -18,7 +19,6 @@ from airpath.tuning.cycle_score import (
     cycle_score,
     window_stats,
 )
-from airpath.tuning.metrics import step_metrics
 from airpath.tuning.search import constraint_margins
 
 DT = 0.02

@@ -15,8 +15,9 @@ from airpath.engine.params import (
 )
 from airpath.engine.simulate import Plant
 from airpath.engine.steady_state import actuators_for_targets, equilibrium
-from airpath.engine.step_test import settling_time_s, thermal_step_comparison
+from airpath.engine.step_test import thermal_step_comparison
 from airpath.errors import InputError
+from airpath.metrics import settling_time_s
 from airpath.units import vgt_closed_to_open_pct
 
 POINTS = [(800, 10, 40, 70), (1200, 50, 30, 75), (2000, 60, 25, 68), (2800, 90, 10, 65)]

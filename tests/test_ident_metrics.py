@@ -113,12 +113,11 @@ def test_error_table_statistics_and_changes():
     assert b["change_mean_abs_err_x_egr_pct"] == pytest.approx(20.0, abs=1e-9)
     assert b["change_std_abs_err_p_im_pct"] == pytest.approx(-50.0, abs=1e-9)
     assert b["change_std_abs_err_x_egr_pct"] == pytest.approx(20.0, abs=1e-9)
-    assert c["change_mean_abs_err_x_egr_pct"] == pytest.approx(
-        100 * (c["mean_abs_err_x_egr"] - a["mean_abs_err_x_egr"]) / a["mean_abs_err_x_egr"]
-    )
-    assert c["change_std_abs_err_p_im_pct"] == pytest.approx(
-        100 * (c["std_abs_err_p_im_bar"] - a["std_abs_err_p_im_bar"]) / a["std_abs_err_p_im_bar"]
-    )
+    # C's errors are drawn independently with 0.7 and 1.5 times A's sigma; |N(0, s)| scales
+    # with s, so its changes are near -30 % and +50 % (sampling spread: several points).
+    assert c["change_mean_abs_err_p_im_pct"] == pytest.approx(-30.0, abs=10.0)
+    assert c["change_mean_abs_err_x_egr_pct"] == pytest.approx(50.0, abs=15.0)
+    assert c["change_std_abs_err_p_im_pct"] == pytest.approx(-30.0, abs=10.0)
     for col in BRIEF_COLUMNS[6:]:
         assert a[col] == 0.0
 

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from airpath.calibration import closed_loop_radius, plant_linearizations, stability_margin
-from airpath.closed_loop import actuator_travel, run_closed_loop, step_trajectory
+from airpath.closed_loop import run_closed_loop, step_trajectory
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.engine.steady_state import equilibrium
+from airpath.metrics import actuator_travel
 from airpath.mpc import DEFAULT_OSQP, MPCConfig, MPCWeights
 
 pytestmark = pytest.mark.slow

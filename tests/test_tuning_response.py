@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from airpath.errors import InputError
-from airpath.tuning import (
+from airpath.tuning.response import (
     DesiredResponse,
     continuous_response_time_90,
     continuous_step,

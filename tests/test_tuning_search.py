@@ -7,13 +7,12 @@ import numpy as np
 import pytest
 
 from airpath.errors import InputError
+from airpath.metrics import StepMetrics, step_metrics
 from airpath.tuning import (
     DesiredResponse,
-    StepMetrics,
     TuningSpec,
     flatten_metrics,
     objective,
-    step_metrics,
     tune_weights,
 )
 from airpath.tuning.search import CAP, constraint_margins

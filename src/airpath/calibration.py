@@ -20,7 +20,7 @@ from airpath.engine.params import EngineParams
 from airpath.engine.steady_state import equilibrium
 from airpath.engine.torque import OperatingMaps
 from airpath.errors import InputError
-from airpath.tuning.metrics import StepMetrics, step_metrics_from_table
+from airpath.metrics import StepMetrics, step_metrics_from_table
 from airpath.tuning.regions import OperatingPoint
 from airpath.tuning.response import DesiredResponse
 from airpath.tuning.search import TuningResult

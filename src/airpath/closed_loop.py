@@ -122,23 +122,6 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
     })
 
 
-def tracking_errors(df: pd.DataFrame, ddof: int = 1) -> dict[str, float]:
-    """Mean and std of the absolute tracking errors |x - r| (true plant values)."""
-    e_p = np.abs(df["p_im_bar"] - df["p_im_trg_bar"]).to_numpy()
-    e_x = np.abs(df["x_egr"] - df["x_egr_trg"]).to_numpy()
-    return {"mean_abs_err_p_im_bar": float(e_p.mean()), "mean_abs_err_x_egr": float(e_x.mean()),
-            "std_abs_err_p_im_bar": float(e_p.std(ddof=ddof)),
-            "std_abs_err_x_egr": float(e_x.std(ddof=ddof))}
-
-
-def actuator_travel(df: pd.DataFrame) -> dict[str, float]:
-    """Actuator travel per actuator: sum |u_k - u_{k-1}| over the run / its duration [%/s]."""
-    t = df["t_s"].to_numpy(float)
-    span = float(t[-1] - t[0]) if t.size > 1 else float("nan")
-    return {f"travel_{c}_per_s": float(np.abs(np.diff(df[c].to_numpy(float))).sum() / span)
-            for c in ("u_egr_pct", "u_vgt_pct")}
-
-
 def step_trajectory(maps, speed_rpm: float, fuel_from_mm3: float, fuel_to_mm3: float,
                     t_before_s: float, t_after_s: float, dt_s: float) -> pd.DataFrame:
     """A fuel step at constant speed with set-points and feed-forward from the maps

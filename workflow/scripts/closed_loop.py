@@ -2,12 +2,13 @@
 
 import numba
 
-from airpath.closed_loop import run_closed_loop, tracking_errors
+from airpath.closed_loop import run_closed_loop
 from airpath.control.factory import controller_from_files
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import Progress, run_logged
+from airpath.metrics import tracking_errors
 
 
 def main(log, smk):

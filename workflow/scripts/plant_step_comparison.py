@@ -2,10 +2,11 @@
 
 from airpath.engine.params import params_from_config
 from airpath.engine.steady_state import equilibrium
-from airpath.engine.step_test import settling_time_s, thermal_step_comparison
+from airpath.engine.step_test import thermal_step_comparison
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
+from airpath.metrics import settling_time_s
 
 
 def main(log, smk):

@@ -3,12 +3,13 @@
 import numba
 import pandas as pd
 
-from airpath.closed_loop import run_closed_loop, tracking_errors
+from airpath.closed_loop import run_closed_loop
 from airpath.control.factory import controller_from_files
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
+from airpath.metrics import tracking_errors
 from airpath.report.tables import constraint_violations
 from airpath.robustness import RobustnessSpec, perturbed_params, sample_draw, sensors_for
 

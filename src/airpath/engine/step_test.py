@@ -68,16 +68,3 @@ def thermal_step_comparison(params: EngineParams, speed_rpm: float, fuel_mm3: fl
             "t_em_k", "t_we_k", "t_wc_k", "turbo_speed_rad_s"]
     return pd.concat(frames, ignore_index=True)[cols]
 
-
-def settling_time_s(t_s: np.ndarray, y: np.ndarray, t_step_s: float, t_end_s: float,
-                    fraction: float = 0.9, y_final: float | None = None) -> float:
-    """Time after t_step_s until y first covers ``fraction`` of its change from the value at
-    the step to ``y_final`` (default: the value at t_end_s); np.inf if never in the window."""
-    sel = (t_s >= t_step_s) & (t_s < t_end_s)
-    tt, yy = t_s[sel], y[sel]
-    change = (yy[-1] if y_final is None else y_final) - yy[0]
-    if change == 0:
-        return 0.0
-    progress = (yy - yy[0]) / change
-    hit = np.nonzero(progress >= fraction)[0]
-    return float(tt[hit[0]] - t_step_s) if hit.size else float("inf")

@@ -12,22 +12,19 @@ import pandas as pd
 from airpath.errors import InputError
 from airpath.ident.simulate import free_run, one_step, rate_predict
 from airpath.lpv import STATE_NAMES
+from airpath.metrics import TRACKING_ERROR_COLUMNS, change_column, change_pct
 from airpath.structure import ModelStructure
 
 # The MPC's horizon (N = 50 at 20 ms): prediction errors are measured this far ahead.
 H_STEPS = 50
 
+# Table I: the closed-loop tables' error statistics (the same |x_model - x_plant| statistics,
+# so the tables read alike), then their change against the reference model.
 TABLE_COLUMNS = [
     "cycle",
     "model",
-    "mean_abs_err_p_im_bar",
-    "mean_abs_err_x_egr",
-    "std_abs_err_p_im_bar",
-    "std_abs_err_x_egr",
-    "change_mean_abs_err_p_im_pct",
-    "change_mean_abs_err_x_egr_pct",
-    "change_std_abs_err_p_im_pct",
-    "change_std_abs_err_x_egr_pct",
+    *TRACKING_ERROR_COLUMNS,
+    *(change_column(c) for c in TRACKING_ERROR_COLUMNS),
 ]
 
 
@@ -77,10 +74,11 @@ def error_table(
 
     plant_x (n, 2) plant states [bar, -]; predictions {model name: (n, 2)} on the same samples.
     e = |x_model - x_plant| over all n samples; mean = e.mean(), std = e.std(ddof=ddof)
-    (default ddof=1, the sample std, as MATLAB's std). change_* = 100 (stat - stat_ref) /
-    stat_ref against the reference model (negative = smaller error than the reference; the
-    reference row is 0; inf/NaN if the reference statistic is 0). One row per model, the
-    reference first, then in dict order.
+    (default ddof=1, the sample std, as MATLAB's std). change_* =
+    :func:`airpath.metrics.change_pct` (stat, stat_ref) = 100 (stat - stat_ref) / stat_ref
+    against the reference model (negative = smaller error than the reference; the reference
+    row is 0; NaN if the reference statistic is 0). One row per model, the reference first,
+    then in dict order.
     """
     src = f"error table {cycle}"
     plant = np.asarray(plant_x, dtype=float)
@@ -105,23 +103,12 @@ def error_table(
         e = np.abs(pred - plant)
         stats[name] = (e.mean(axis=0), e.std(axis=0, ddof=ddof))
     ref_mean, ref_std = stats[reference]
+    ref_stats = (*ref_mean, *ref_std)  # in TRACKING_ERROR_COLUMNS order
     rows = []
     for name, (mean, std) in stats.items():
-        with np.errstate(divide="ignore", invalid="ignore"):
-            dmean = 100.0 * (mean - ref_mean) / ref_mean
-            dstd = 100.0 * (std - ref_std) / ref_std
-        rows.append(
-            {
-                "cycle": cycle,
-                "model": name,
-                "mean_abs_err_p_im_bar": mean[0],
-                "mean_abs_err_x_egr": mean[1],
-                "std_abs_err_p_im_bar": std[0],
-                "std_abs_err_x_egr": std[1],
-                "change_mean_abs_err_p_im_pct": dmean[0],
-                "change_mean_abs_err_x_egr_pct": dmean[1],
-                "change_std_abs_err_p_im_pct": dstd[0],
-                "change_std_abs_err_x_egr_pct": dstd[1],
-            }
-        )
+        row = {"cycle": cycle, "model": name}
+        row.update(zip(TRACKING_ERROR_COLUMNS, (*mean, *std), strict=True))
+        for col, ref in zip(TRACKING_ERROR_COLUMNS, ref_stats, strict=True):
+            row[change_column(col)] = change_pct(row[col], ref)
+        rows.append(row)
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)

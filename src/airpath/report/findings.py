@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from airpath.engine.step_test import settling_time_s
 from airpath.errors import InputError
+from airpath.metrics import settling_time_s
 
 #: The study's cycles; its Table I (model validation) is over the FTP only.
 STUDY_CYCLES = ("ftp", "whtc")

@@ -5,14 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from airpath.closed_loop import actuator_travel, tracking_errors
-
-ERROR_COLUMNS = ("mean_abs_err_p_im_bar", "mean_abs_err_x_egr", "std_abs_err_p_im_bar",
-                 "std_abs_err_x_egr")
-
-
-def _change_pct(value: float, ref: float) -> float:
-    return float(100.0 * (value - ref) / ref) if ref != 0 else float("nan")
+from airpath.metrics import (
+    TRACKING_ERROR_COLUMNS,
+    actuator_travel,
+    change_column,
+    change_pct,
+    tracking_errors,
+)
 
 
 def constraint_violations(df: pd.DataFrame, x_min, x_max, u_min, u_max) -> dict[str, float]:
@@ -51,10 +50,9 @@ def closed_loop_table(cycle: str, runs: dict[str, pd.DataFrame], bounds: dict,
     table = pd.DataFrame(rows)
     if reference in runs:
         ref = table.set_index("controller").loc[reference]
-        for col in ERROR_COLUMNS:
-            short = col.removesuffix("_bar")
-            table[f"change_{short}_pct"] = [_change_pct(v, ref[col]) for v in table[col]]
-    first = ["cycle", "controller", *ERROR_COLUMNS]
+        for col in TRACKING_ERROR_COLUMNS:
+            table[change_column(col)] = [change_pct(v, ref[col]) for v in table[col]]
+    first = ["cycle", "controller", *TRACKING_ERROR_COLUMNS]
     return table[first + [c for c in table.columns if c not in first]]
 
 
@@ -106,7 +104,7 @@ def robustness_table(cycle: str, samples: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for name, g in samples.groupby("controller", sort=False):
         row = {"cycle": cycle, "controller": name, "n_samples": len(g)}
-        for col in ERROR_COLUMNS:
+        for col in TRACKING_ERROR_COLUMNS:
             row[f"{col}_mean"] = float(g[col].mean())
             row[f"{col}_worst"] = float(g[col].max())
         for col in ("max_violation_p_im_bar", "max_violation_x_egr", "max_violation_u_pct"):

@@ -1,15 +1,10 @@
-"""MPC calibration library (study Section IV): desired response G(z), step-response metrics,
-the six calibration regions and the automatic per-region weight search.
+"""MPC calibration library (study Section IV): desired response G(z), the six calibration
+regions and the automatic per-region weight search. The step-response metrics it scores are
+:mod:`airpath.metrics`; the analytic G(s) helpers are in :mod:`airpath.tuning.response`.
 
 Pure functions: the closed-loop harness is passed in as a callable to :func:`tune_weights`.
 """
 
-from airpath.tuning.metrics import (
-    OUTPUT_COLUMNS,
-    StepMetrics,
-    step_metrics,
-    step_metrics_from_table,
-)
 from airpath.tuning.regions import (
     REGION_LABELS,
     REGION_NAMES,
@@ -21,14 +16,7 @@ from airpath.tuning.regions import (
     region_at,
     representative_points,
 )
-from airpath.tuning.response import (
-    DesiredResponse,
-    continuous_response_time_90,
-    continuous_step,
-    damping_from_overshoot,
-    overshoot_from_damping,
-    time_constant_for_response_time,
-)
+from airpath.tuning.response import DesiredResponse
 from airpath.tuning.search import (
     OUTPUTS,
     PARAMETER_NAMES,
@@ -43,7 +31,6 @@ from airpath.tuning.search import (
 
 __all__ = [
     "OUTPUTS",
-    "OUTPUT_COLUMNS",
     "PARAMETER_NAMES",
     "REGIONS",
     "REGION_LABELS",
@@ -54,20 +41,12 @@ __all__ = [
     "OperatingPoint",
     "RegionTable",
     "RegionThresholds",
-    "StepMetrics",
     "TuningResult",
     "TuningSpec",
     "assign_regions",
-    "continuous_response_time_90",
-    "continuous_step",
-    "damping_from_overshoot",
     "flatten_metrics",
     "objective",
-    "overshoot_from_damping",
     "region_at",
     "representative_points",
-    "step_metrics",
-    "step_metrics_from_table",
-    "time_constant_for_response_time",
     "tune_weights",
 ]

@@ -25,6 +25,7 @@ import numpy as np
 from scipy import optimize, signal
 
 from airpath.errors import InputError
+from airpath.metrics import check_time_vector, step_metrics
 
 DEFAULT_DT_S = 0.02  # the study's sampling and control period (20 ms)
 
@@ -66,7 +67,8 @@ def continuous_step(t_s, tau_s: float, overshoot_pct: float) -> np.ndarray:
 
 
 def continuous_response_time_90(tau_s: float, overshoot_pct: float) -> float:
-    """First time [s] the continuous unit step response of G(s) reaches 0.9.
+    """First time [s] the continuous unit step response of G(s) reaches 0.9 (analytic, by root
+    finding; the sampled G(z)'s is :meth:`DesiredResponse.response_time_90_s`).
 
     For OS < 10 % (the study uses <= 5 %) the response never falls back below 0.9 after that,
     so this is also the settled 90 % response time.
@@ -176,11 +178,10 @@ class DesiredResponse:
     def response_time_90_s(self) -> float:
         """Settled 90 % response time [s] of the sampled step response of G(z).
 
-        Same definition as :func:`airpath.tuning.metrics.step_metrics` (linear interpolation
-        between samples), so it is the natural response-time target for the closed loop.
+        Measured on samples exactly as the closed loop's t90 (:func:`airpath.metrics.step_metrics`,
+        linear interpolation between samples), so it is the natural response-time target for
+        the closed loop; :func:`continuous_response_time_90` is the analytic t90 of G(s).
         """
-        from airpath.tuning.metrics import step_metrics
-
         n = self._horizon()
         t = np.arange(n) * self.dt_s
         return step_metrics(t, self.step_response(n), 1.0, y0=0.0).t90_s
@@ -188,18 +189,3 @@ class DesiredResponse:
     def overshoot_sampled_pct(self) -> float:
         """Overshoot [%] of the sampled step response of G(z) (<= the continuous OS)."""
         return float(max(0.0, self.step_response(self._horizon()).max() - 1.0) * 100.0)
-
-
-def check_time_vector(t_s, dt_s: float | None = None, field: str = "t_s") -> np.ndarray:
-    """A strictly increasing 1-D time vector [s]; if dt_s is given its spacing must be dt_s."""
-    t = np.asarray(t_s, dtype=float)
-    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)):
-        raise InputError("step response", field, "a finite 1-D time vector of >= 2 samples",
-                         t.shape)
-    d = np.diff(t)
-    if np.any(d <= 0.0):
-        raise InputError("step response", field, "strictly increasing times")
-    if dt_s is not None and np.max(np.abs(d - dt_s)) > 1e-6 * dt_s + 1e-12:
-        raise InputError("step response", field, f"uniform spacing dt_s = {dt_s:g} s",
-                         f"spacing in [{d.min():g}, {d.max():g}] s")
-    return t

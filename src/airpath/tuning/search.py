@@ -64,7 +64,7 @@ from scipy import optimize
 from scipy.stats import qmc
 
 from airpath.errors import InputError
-from airpath.tuning.metrics import (
+from airpath.metrics import (
     RESPONSE_FRACTION,
     STATUS_NONFINITE,
     STATUS_OK,

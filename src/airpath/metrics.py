@@ -1,6 +1,11 @@
-"""Metrics of one closed-loop step response (one output, one step).
+"""Response and tracking metrics of recorded signals, one definition each: the metrics of one
+step response (t90, overshoot, steady-state error, tracking error against a desired response),
+the plant step comparison's sample-resolution reach time, percentage change, and the
+closed-loop tracking errors and actuator travel. Used by engine, tuning, closed loop and report;
+it imports no airpath module but ``airpath.errors``, so it can form no import cycle.
 
-Definitions (all times measured from the step instant t_step; S = y_ref - y0 the step):
+Step-response definitions (all times measured from the step instant t_step; S = y_ref - y0 the
+step):
 
 * y0, the initial value: given explicitly (e.g. the target before the step, where a settled
   loop sits); else with ``pre_window_s`` > 0 the mean response over the samples in
@@ -20,31 +25,60 @@ Definitions (all times measured from the step instant t_step; S = y_ref - y0 the
 * steady_state_error: mean of y over the last ``final_window_s`` minus the target y1 [output
   units]; steady_state_error_pct: the same in % of |S|, sign kept (positive = above target).
 * tracking_mae: mean |y - y_desired| over the samples from the step on [output units], with
-  y_desired = G(z) * target (a :class:`DesiredResponse`) or a given array;
+  y_desired = G(z) * target (a :class:`DesiredStep`, e.g.
+  :class:`airpath.tuning.response.DesiredResponse`) or a given array;
   tracking_mae_norm = tracking_mae / |S| [-].
 
 Zero-size steps (|y1 - y0| <= min_step) give status "zero_step" and NaN metrics (no division by
 zero; the search skips them); a response with NaN/inf gives status "nonfinite" (the search
 treats it as the worst case). Noise: ``smooth_samples`` applies a centred moving average before
 t90 and overshoot are taken (peaks of raw noise would otherwise count as overshoot).
+
+Two other response times are different quantities and stay apart: :func:`settling_time_s`
+(first *sample* at a fraction of the change to the window's end value, not interpolated: the
+plant step comparison's t90) and the analytic t90 of the continuous desired response G(s),
+:func:`airpath.tuning.response.continuous_response_time_90`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Protocol
 
 import numpy as np
+import pandas as pd
 from scipy.ndimage import uniform_filter1d
 
 from airpath.errors import InputError
-from airpath.tuning.response import DesiredResponse, check_time_vector
 
 STATUS_OK = "ok"
 STATUS_ZERO_STEP = "zero_step"
 STATUS_NONFINITE = "nonfinite"
 
 RESPONSE_FRACTION = 0.9  # the study's "90 percentile response time"
+
+
+class DesiredStep(Protocol):
+    """A desired response to a target step (e.g. airpath.tuning.response.DesiredResponse)."""
+
+    def step(self, t_s, y0: float, y1: float, t_step_s: float = 0.0) -> np.ndarray:
+        """Desired output (n,) over times t_s (n,) [s] for a target y0 -> y1 at t_step_s."""
+
+
+def check_time_vector(t_s, dt_s: float | None = None, field: str = "t_s") -> np.ndarray:
+    """A strictly increasing 1-D time vector [s]; if dt_s is given its spacing must be dt_s."""
+    t = np.asarray(t_s, dtype=float)
+    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)):
+        raise InputError("step response", field, "a finite 1-D time vector of >= 2 samples",
+                         t.shape)
+    d = np.diff(t)
+    if np.any(d <= 0.0):
+        raise InputError("step response", field, "strictly increasing times")
+    if dt_s is not None and np.max(np.abs(d - dt_s)) > 1e-6 * dt_s + 1e-12:
+        raise InputError("step response", field, f"uniform spacing dt_s = {dt_s:g} s",
+                         f"spacing in [{d.min():g}, {d.max():g}] s")
+    return t
 
 
 @dataclass(frozen=True)
@@ -104,7 +138,7 @@ def step_metrics(
     *,
     t_step_s: float = 0.0,
     y0: float | None = None,
-    desired: DesiredResponse | None = None,
+    desired: DesiredStep | None = None,
     y_desired=None,
     reference: str = "target",
     pre_window_s: float = 0.0,
@@ -212,7 +246,7 @@ def step_metrics(
 OUTPUT_COLUMNS = {"p_im": ("p_im_bar", "p_im_trg_bar"), "x_egr": ("x_egr", "x_egr_trg")}
 
 
-def step_metrics_from_table(df, output: str, desired: DesiredResponse | None = None, *,
+def step_metrics_from_table(df, output: str, desired: DesiredStep | None = None, *,
                             t_step_s: float = 0.0, y0_from: str = "target",
                             **kwargs) -> StepMetrics:
     """:func:`step_metrics` of one output of a closed-loop table (columns t_s and
@@ -239,3 +273,55 @@ def step_metrics_from_table(df, output: str, desired: DesiredResponse | None = N
         y0 = float(r[before][-1])
     return step_metrics(t, df[y_col].to_numpy(float), float(r[-1]), t_step_s=t_step_s, y0=y0,
                         desired=desired, **kwargs)
+
+
+def settling_time_s(t_s: np.ndarray, y: np.ndarray, t_step_s: float, t_end_s: float,
+                    fraction: float = 0.9, y_final: float | None = None) -> float:
+    """Time [s] after t_step_s until y first covers ``fraction`` of its change from the value
+    at the step to ``y_final`` (default: the last value before t_end_s); np.inf if never in the
+    window. Sample resolution (the first sample at or beyond, no interpolation), unlike
+    :func:`step_metrics`' t90_first_s: the plant step comparison's t90 (study Figs. 2-3)."""
+    sel = (t_s >= t_step_s) & (t_s < t_end_s)
+    tt, yy = t_s[sel], y[sel]
+    change = (yy[-1] if y_final is None else y_final) - yy[0]
+    if change == 0:
+        return 0.0
+    progress = (yy - yy[0]) / change
+    hit = np.nonzero(progress >= fraction)[0]
+    return float(tt[hit[0]] - t_step_s) if hit.size else float("inf")
+
+
+def change_pct(value: float, ref: float) -> float:
+    """Change of value against ref in % of ref (negative = smaller); NaN when ref is 0."""
+    return float(100.0 * (value - ref) / ref) if ref != 0 else float("nan")
+
+
+# The statistics tracking_errors returns, in its order: closed-loop Tables II/III and the
+# identification's Table I use the same names so the tables read alike.
+TRACKING_ERROR_COLUMNS = ("mean_abs_err_p_im_bar", "mean_abs_err_x_egr",
+                          "std_abs_err_p_im_bar", "std_abs_err_x_egr")
+
+
+def change_column(stat: str) -> str:
+    """Name of the column holding the change_pct of statistic column ``stat`` against a
+    reference row: mean_abs_err_p_im_bar -> change_mean_abs_err_p_im_pct."""
+    return f"change_{stat.removesuffix('_bar')}_pct"
+
+
+def tracking_errors(df: pd.DataFrame, ddof: int = 1) -> dict[str, float]:
+    """Mean and std of the absolute tracking errors |x - r| of a closed-loop table (true plant
+    values p_im_bar [bar], x_egr [-] against p_im_trg_bar, x_egr_trg); keys
+    TRACKING_ERROR_COLUMNS."""
+    e_p = np.abs(df["p_im_bar"] - df["p_im_trg_bar"]).to_numpy()
+    e_x = np.abs(df["x_egr"] - df["x_egr_trg"]).to_numpy()
+    stats = (e_p.mean(), e_x.mean(), e_p.std(ddof=ddof), e_x.std(ddof=ddof))
+    return {name: float(v) for name, v in zip(TRACKING_ERROR_COLUMNS, stats, strict=True)}
+
+
+def actuator_travel(df: pd.DataFrame) -> dict[str, float]:
+    """Actuator travel per actuator of a closed-loop table (t_s [s], u_egr_pct, u_vgt_pct):
+    sum |u_k - u_{k-1}| over the run / its duration [%/s]; keys travel_<column>_per_s."""
+    t = df["t_s"].to_numpy(float)
+    span = float(t[-1] - t[0]) if t.size > 1 else float("nan")
+    return {f"travel_{c}_per_s": float(np.abs(np.diff(df[c].to_numpy(float))).sum() / span)
+            for c in ("u_egr_pct", "u_vgt_pct")}

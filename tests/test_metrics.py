@@ -1,4 +1,5 @@
-"""Step-response metrics on analytic responses, both directions, and edge cases."""
+"""airpath.metrics: step-response metrics on analytic responses (both directions, edge cases),
+the sample-resolution reach time, percentage change, tracking errors and actuator travel."""
 
 import math
 import warnings
@@ -8,12 +9,21 @@ import pandas as pd
 import pytest
 
 from airpath.errors import InputError
-from airpath.tuning import (
+from airpath.metrics import (
+    TRACKING_ERROR_COLUMNS,
+    actuator_travel,
+    change_column,
+    change_pct,
+    check_time_vector,
+    settling_time_s,
+    step_metrics,
+    step_metrics_from_table,
+    tracking_errors,
+)
+from airpath.tuning.response import (
     DesiredResponse,
     continuous_response_time_90,
     continuous_step,
-    step_metrics,
-    step_metrics_from_table,
 )
 
 DT = 0.02
@@ -174,3 +184,60 @@ def test_metrics_from_closed_loop_table():
     assert step_metrics_from_table(df, "x_egr", g).status == "zero_step"
     with pytest.raises(InputError):
         step_metrics_from_table(df, "lambda", g)
+
+
+def test_settling_time_is_the_first_sample_at_the_fraction_not_interpolated():
+    # A ramp from 0 at t = 1 s reaching 1 at t = 2 s, sampled every 0.25 s: the samples are
+    # 0, 0.25, 0.5, 0.75, 1, ...; the first at or beyond 0.9 is at t = 2 s.
+    t = 1.0 + 0.25 * np.arange(12)
+    y = np.clip(t - 1.0, 0.0, 1.0)
+    assert settling_time_s(t, y, 1.0, 10.0) == 1.0
+    # Interpolated between 0.75 and 1 the first crossing is 0.9 s after the step: another
+    # quantity, kept apart.
+    assert step_metrics(t, y, 1.0, t_step_s=1.0, y0=0.0).t90_first_s == pytest.approx(0.9)
+    # The change is to the window's last sample unless y_final is given; falling alike.
+    assert settling_time_s(t, 3.0 - 2.0 * y, 1.0, 10.0) == 1.0
+    assert settling_time_s(t, y, 1.0, 10.0, y_final=2.0) == math.inf
+    assert settling_time_s(t, np.ones_like(t), 1.0, 10.0) == 0.0
+
+
+def test_change_pct_and_its_column_name():
+    assert change_pct(150.0, 100.0) == 50.0
+    assert change_pct(0.0873, 0.1248) == pytest.approx(-30.05, abs=0.01)  # study Table I
+    assert change_pct(2.0, 2.0) == 0.0
+    assert math.isnan(change_pct(1.0, 0.0))
+    assert change_column("mean_abs_err_p_im_bar") == "change_mean_abs_err_p_im_pct"
+    assert change_column("std_abs_err_x_egr") == "change_std_abs_err_x_egr_pct"
+
+
+def test_tracking_errors_of_known_errors():
+    # p_im off by 0.1, 0.3, 0.2 bar (signs mixed); x_egr exact but for one sample 0.04.
+    df = pd.DataFrame({"p_im_bar": [1.1, 0.7, 1.2], "p_im_trg_bar": [1.0, 1.0, 1.0],
+                       "x_egr": [0.2, 0.2, 0.24], "x_egr_trg": [0.2, 0.2, 0.2]})
+    e = tracking_errors(df)
+    assert list(e) == list(TRACKING_ERROR_COLUMNS)
+    assert e["mean_abs_err_p_im_bar"] == pytest.approx(0.2)
+    assert e["std_abs_err_p_im_bar"] == pytest.approx(0.1)  # sample std of 0.1, 0.3, 0.2
+    assert e["mean_abs_err_x_egr"] == pytest.approx(0.04 / 3)
+    assert tracking_errors(df, ddof=0)["std_abs_err_p_im_bar"] == pytest.approx(
+        math.sqrt(0.02 / 3))
+
+
+def test_actuator_travel_of_known_moves():
+    """A 10 % ramp up and back on EGR over 2 s and a single 4 % VGT step: 20 and 4 % over the
+    run's 2 s."""
+    t = np.arange(101) * 0.02
+    egr = 30.0 + 10.0 * (1.0 - np.abs(t - 1.0))
+    vgt = np.where(t > 0.5, 54.0, 50.0)
+    travel = actuator_travel(pd.DataFrame({"t_s": t, "u_egr_pct": egr, "u_vgt_pct": vgt}))
+    assert travel["travel_u_egr_pct_per_s"] == pytest.approx(20.0 / 2.0)
+    assert travel["travel_u_vgt_pct_per_s"] == pytest.approx(4.0 / 2.0)
+
+
+def test_time_vector_checks():
+    assert check_time_vector([0.0, 0.02, 0.04], dt_s=0.02).shape == (3,)
+    for bad in ([0.0], [0.0, 0.0, 0.02], [0.0, math.nan]):
+        with pytest.raises(InputError):
+            check_time_vector(bad)
+    with pytest.raises(InputError):
+        check_time_vector([0.0, 0.02, 0.05], dt_s=0.02)
