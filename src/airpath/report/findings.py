@@ -21,7 +21,7 @@ from functools import partial
 import numpy as np
 import pandas as pd
 
-from airpath.engine.step_test import settling_time_s
+from airpath.metrics import change_pct, settling_time_s
 from airpath.report.paper_reference import (
     PaperNumber,
     change_key,
@@ -95,15 +95,11 @@ def _num(v: float, unit: str = "", digits: int = 3) -> str:
     return f"{v:.{digits}g}{(' ' + unit) if unit else ''}"
 
 
-def _change_pct(value: float, ref: float) -> float:
-    return float(100.0 * (value - ref) / ref) if ref != 0 else float("nan")
-
-
 def _changes(table: pd.DataFrame, key: str, ref: str, names, output: str) -> dict[str, float]:
     """Change [%] of each name's mean |e_output| against ``ref``'s (rows by column ``key``)."""
     t = table.set_index(key)
     col = _ERR[output]
-    return {n: _change_pct(float(t.loc[n, col]), float(t.loc[ref, col])) for n in names}
+    return {n: change_pct(float(t.loc[n, col]), float(t.loc[ref, col])) for n in names}
 
 
 def _absent(table: pd.DataFrame, key: str, names) -> list[str]:
@@ -235,7 +231,7 @@ def _structure_gain(table: pd.DataFrame, case: Case) -> Outcome:
     for m in sorted(table.model.unique()):
         if ("delayed", m) not in t.index or ("first_order", m) not in t.index:
             return untested(f"Model {m} lacks a structure")
-        ch = {o: _change_pct(float(t.loc[("delayed", m), c]), float(t.loc[("first_order", m), c]))
+        ch = {o: change_pct(float(t.loc[("delayed", m), c]), float(t.loc[("first_order", m), c]))
               for o, c in H50_COLUMNS.items()}
         parts.append(f"Model {m} p_im {_pct(ch['p_im'])}, x_egr {_pct(ch['x_egr'])}")
         if not all(v < 0 for v in ch.values()):
