@@ -13,6 +13,7 @@ import struct
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 
 from airpath.study import MODELS, REGION_LABELS, REGIONS
@@ -158,7 +159,7 @@ def check_uniform_time(t, dt: float, where: str, t0: float | None = None) -> Non
 # Output patterns (relative to the results folder) that a test in this module checks.
 CHECKED = [
     r"plant/steady_state\.parquet", r"plant/step_thermal_comparison\.parquet",
-    r"plant/turbine_efficiency_comparison\.parquet",
+    r"plant/turbine_efficiency_comparison\.parquet", r"plant/turbine_efficiency_curve\.parquet",
     r"cycles/[a-z][a-z0-9_]*\.parquet", r"excitation/case_(I|II)\.parquet",
     r"ident/model_[ABC]\.parquet", r"lpv/model_[ABC]\.parquet",
     r"validation/[a-z][a-z0-9_]*\.parquet", r"tables/model_validation_[a-z][a-z0-9_]*\.csv",
@@ -275,8 +276,6 @@ def test_steady_state_setpoints_feasible(study):
 
 
 def test_steady_state_feedforward_inverts_the_maps(study):
-    import pyarrow.parquet as pq
-
     meta = pq.read_metadata(study.require("plant/steady_state.parquet")).metadata or {}
     key = b"feedforward_inverse_max_diff_pct"
     assert key in meta, f"steady_state.parquet metadata lacks {key.decode()}: {list(meta)}"
@@ -336,6 +335,21 @@ def test_turbine_efficiency_comparison(study):
     mode = study.config["engine"]["turbine_efficiency"]
     own = df[df.turbine_efficiency == mode].reset_index(drop=True)
     assert np.allclose(own.p_im_bar, steady(study).p_im_bar, atol=1e-6), where
+
+
+def test_turbine_efficiency_curve(study):
+    where = "plant/turbine_efficiency_curve.parquet"
+    df = study.parquet(where)
+    check_columns(df, ["w_t_rad_s", "published", "smooth"], where)
+    check_finite(df, where)
+    meta = pq.read_metadata(study.require(where)).metadata
+    lo, hi = (float(meta[k.encode()]) for k in ("band_lo_rad_s", "band_hi_rad_s"))
+    w = df.w_t_rad_s.to_numpy()
+    assert np.all(np.diff(w) > 0) and w[0] < lo < hi < w[-1], f"{where}: band within the range"
+    # the smooth c_m is the published fit outside its band, and differs inside it
+    out = (w < lo) | (w > hi)
+    assert np.allclose(df.smooth[out], df.published[out], rtol=0, atol=1e-12), where
+    assert np.abs(df.smooth[~out] - df.published[~out]).max() > 1e-3, where
 
 
 STEP_COLUMNS = ["t_s", "case", "speed_rpm", "fuel_mm3", "u_egr_pct", "u_vgt_pct", "p_im_bar",
