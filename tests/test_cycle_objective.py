@@ -19,7 +19,7 @@ from airpath.tuning.cycle_score import (
     cycle_score,
     window_stats,
 )
-from airpath.tuning.search import constraint_margins
+from airpath.tuning.objective import constraint_margins
 from airpath.tuning.stability import integral_controllable
 
 DT = 0.02

@@ -15,7 +15,7 @@ from airpath.tuning import (
     objective,
     tune_weights,
 )
-from airpath.tuning.search import CAP, constraint_margins
+from airpath.tuning.objective import CAP, constraint_margins
 
 # -- objective on hand-made metrics ------------------------------------------------------------
 

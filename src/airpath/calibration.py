@@ -115,7 +115,7 @@ def make_evaluate(params: EngineParams, cases: list[StepCase],
     whose certified radius is >= radius_margin raise UnstableLoop before any simulation (the
     search penalises them)."""
     from airpath.tuning.cycle_score import cycle_score, window_stats
-    from airpath.tuning.search import Evaluation
+    from airpath.tuning.objective import Evaluation
 
     ff_stats = None
     if cycle_windows:

@@ -7,6 +7,15 @@ The study's closed-loop experiments on top of it (airpath.calibration) are in ``
 controller family in one region) and ``example`` (the tuning example); not imported here.
 """
 
+from airpath.tuning.objective import (
+    OUTPUTS,
+    PARAMETER_NAMES,
+    Evaluation,
+    ObjectiveBreakdown,
+    TuningSpec,
+    flatten_metrics,
+    objective,
+)
 from airpath.tuning.regions import (
     OperatingPoint,
     RegionTable,
@@ -16,17 +25,7 @@ from airpath.tuning.regions import (
     representative_points,
 )
 from airpath.tuning.response import DesiredResponse
-from airpath.tuning.search import (
-    OUTPUTS,
-    PARAMETER_NAMES,
-    Evaluation,
-    ObjectiveBreakdown,
-    TuningResult,
-    TuningSpec,
-    flatten_metrics,
-    objective,
-    tune_weights,
-)
+from airpath.tuning.search import TuningResult, tune_weights
 
 __all__ = [
     "OUTPUTS",

@@ -339,7 +339,7 @@ def response_limits(params: EngineParams, cases: list[LimitCase], dt_s: float, s
     series the optimal responses, one row per sample, with region, point and case columns.
     """
     from airpath.calibration import step_response_metrics
-    from airpath.tuning.search import effective_t90_s
+    from airpath.tuning.objective import effective_t90_s
 
     s = settings or LimitSettings()
     floor = {**DEFAULT_FLOOR, **(min_step or {})}

@@ -34,8 +34,9 @@ from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig, MPCWeights
 from airpath.tuning.cycle_score import CycleObjectiveConfig
+from airpath.tuning.objective import Evaluation, objective
 from airpath.tuning.regions import OperatingPoint, RegionTable, representative_points
-from airpath.tuning.search import Evaluation, TuningResult, objective
+from airpath.tuning.search import TuningResult
 from airpath.tuning.stability import (
     closed_loop_radius,
     integral_controllable,
