@@ -75,15 +75,36 @@ class StepCase:
     x0: np.ndarray
 
 
+def feedforward_equilibrium(params: EngineParams, maps: OperatingMaps, speed_rpm: float,
+                            fuel_mm3: float) -> np.ndarray:
+    """The plant's state (NX,) at the equilibrium the feed-forward holds at (speed, fuel)."""
+    look = maps.lookup(speed_rpm, fuel_mm3)
+    return equilibrium(params, speed_rpm, fuel_mm3, float(look["u_egr_pct"]),
+                       float(look["u_vgt_pct"])).x
+
+
+def tip_in_out_steps(params: EngineParams, maps: OperatingMaps, speed_rpm: float,
+                     fuel_low_mm3: float, fuel_high_mm3: float, t_before_s: float,
+                     t_after_s: float, dt_s: float
+                     ) -> list[tuple[str, float, pd.DataFrame, np.ndarray]]:
+    """The tip-in (low -> high fuel) and tip-out (high -> low) at constant speed (config
+    closed_loop.tip_in_out): (direction, starting fuel [mm^3], trajectory, starting state)."""
+    out = []
+    for direction, (f0, f1) in (("tip_in", (fuel_low_mm3, fuel_high_mm3)),
+                                ("tip_out", (fuel_high_mm3, fuel_low_mm3))):
+        traj = step_trajectory(maps, speed_rpm, f0, f1, t_before_s, t_after_s, dt_s)
+        out.append((direction, float(f0), traj,
+                    feedforward_equilibrium(params, maps, speed_rpm, f0)))
+    return out
+
+
 def step_cases(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],
                exp: StepExperiment, dt_s: float) -> list[StepCase]:
     """The trajectories (and starting equilibria) of every (point, rise/fall) step."""
     f_lo, f_hi = maps.fuel_grid_mm3[0], maps.fuel_grid_mm3[-1]
     out = []
     for pt in points:
-        look = maps.lookup(pt.speed_rpm, pt.fuel_mm3)
-        x0 = equilibrium(params, pt.speed_rpm, pt.fuel_mm3, float(look["u_egr_pct"]),
-                         float(look["u_vgt_pct"])).x
+        x0 = feedforward_equilibrium(params, maps, pt.speed_rpm, pt.fuel_mm3)
         for case, sign in (("rise", 1.0), ("fall", -1.0)):
             f1 = float(np.clip(pt.fuel_mm3 + sign * exp.fuel_step_mm3, f_lo, f_hi))
             traj = step_trajectory(maps, pt.speed_rpm, pt.fuel_mm3, f1, exp.t_before_s,

@@ -2,11 +2,10 @@
 
 import pandas as pd
 
-from airpath.calibration import desired_responses, step_response_metrics
-from airpath.closed_loop import run_closed_loop, step_trajectory
+from airpath.calibration import desired_responses, step_response_metrics, tip_in_out_steps
+from airpath.closed_loop import run_closed_loop
 from airpath.control.factory import build_controller, region_table
 from airpath.engine.params import params_from_config
-from airpath.engine.steady_state import equilibrium
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_csv, write_parquet
 from airpath.logs import run_logged
@@ -25,17 +24,13 @@ def main(log, smk):
     num, tip = smk.params.numerics, smk.params.tip
     dt = num["dt_control_s"]
     desired = desired_responses(smk.params.desired, dt)
+    steps = tip_in_out_steps(params, maps, tip["speed_rpm"], tip["fuel_low_mm3"],
+                             tip["fuel_high_mm3"], tip["t_before_s"], tip["t_after_s"], dt)
     runs, metrics = [], {}
     for model in MODELS:
         path = smk.input[f"lpv_{model}"]
         lpv = LPVModel.from_table(read_parquet(path), source=path, structure=cfg.structure)
-        for direction, (f0, f1) in (("tip_in", (tip["fuel_low_mm3"], tip["fuel_high_mm3"])),
-                                    ("tip_out", (tip["fuel_high_mm3"], tip["fuel_low_mm3"]))):
-            traj = step_trajectory(maps, tip["speed_rpm"], f0, f1, tip["t_before_s"],
-                                   tip["t_after_s"], dt)
-            look = maps.lookup(tip["speed_rpm"], f0)
-            x0 = equilibrium(params, tip["speed_rpm"], f0, float(look["u_egr_pct"]),
-                             float(look["u_vgt_pct"])).x
+        for direction, _, traj, x0 in steps:
             ctl = build_controller(f"mpc_{model}", lpv=lpv, weights=weights, regions=regions,
                                    mpc_cfg=cfg)
             df = run_closed_loop(params, traj, ctl, dt, num["substeps"], x0=x0)

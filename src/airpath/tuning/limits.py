@@ -300,19 +300,14 @@ def tip_limit_cases(params: EngineParams, maps, speed_rpm: float, fuel_low_mm3: 
                     fuel_high_mm3: float, t_before_s: float, t_after_s: float, dt_s: float
                     ) -> list[LimitCase]:
     """The tip-in (low -> high fuel) and tip-out (high -> low) of config closed_loop.tip_in_out,
-    built as the tip_in_out rule builds them; region 0, point = the starting point."""
-    from airpath.closed_loop import step_trajectory
-    from airpath.engine.steady_state import equilibrium
+    as the tip_in_out rule runs them (airpath.calibration.tip_in_out_steps); region 0, point =
+    the starting point."""
+    from airpath.calibration import tip_in_out_steps
 
-    out = []
-    for case, (f0, f1) in (("tip_in", (fuel_low_mm3, fuel_high_mm3)),
-                           ("tip_out", (fuel_high_mm3, fuel_low_mm3))):
-        traj = step_trajectory(maps, speed_rpm, f0, f1, t_before_s, t_after_s, dt_s)
-        look = maps.lookup(speed_rpm, f0)
-        x0 = equilibrium(params, speed_rpm, f0, float(look["u_egr_pct"]),
-                         float(look["u_vgt_pct"])).x
-        out.append(LimitCase(0, float(speed_rpm), float(f0), case, traj, x0))
-    return out
+    return [LimitCase(0, float(speed_rpm), f0, case, traj, x0)
+            for case, f0, traj, x0 in tip_in_out_steps(params, maps, speed_rpm, fuel_low_mm3,
+                                                       fuel_high_mm3, t_before_s, t_after_s,
+                                                       dt_s)]
 
 
 def empty_limit_table() -> pd.DataFrame:
