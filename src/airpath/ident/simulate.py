@@ -14,22 +14,26 @@ import numba
 import numpy as np
 
 
+@numba.njit(cache=True, inline="always")
+def _next_row(A, B, dx, U, k, i):  # pragma: no cover - compiled
+    """Row i of dx[k + 1] from the na rows up to dx[k] and the regressors U[k]."""
+    acc = 0.0
+    for a in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            acc += A[a, i, j] * dx[k - a, j]
+    for j in range(B.shape[1]):
+        acc += B[i, j] * U[k, j]
+    return acc
+
+
 @numba.njit(cache=True)
 def _free_run_kernel(A, B, dx_init, U):  # pragma: no cover - compiled
-    na, nx = A.shape[0], A.shape[1]
-    n, p = U.shape[0], B.shape[1]
-    h = dx_init.shape[0]
+    nx, n, h = A.shape[1], U.shape[0], dx_init.shape[0]
     dx = np.empty((n, nx))
     dx[:h, :] = dx_init
     for k in range(h - 1, n - 1):
         for i in range(nx):
-            acc = 0.0
-            for a in range(na):
-                for j in range(nx):
-                    acc += A[a, i, j] * dx[k - a, j]
-            for j in range(p):
-                acc += B[i, j] * U[k, j]
-            dx[k + 1, i] = acc
+            dx[k + 1, i] = _next_row(A, B, dx, U, k, i)
     return dx
 
 
@@ -50,13 +54,7 @@ def _free_run_sens_kernel(A, B, dx_init, U):  # pragma: no cover - compiled
     dx[:h, :] = dx_init
     for k in range(h - 1, n - 1):
         for i in range(nx):
-            acc = 0.0
-            for a in range(na):
-                for j in range(nx):
-                    acc += A[a, i, j] * dx[k - a, j]
-            for j in range(p):
-                acc += B[i, j] * U[k, j]
-            dx[k + 1, i] = acc
+            dx[k + 1, i] = _next_row(A, B, dx, U, k, i)
             for r in range(npar):
                 s = 0.0
                 for a in range(na):

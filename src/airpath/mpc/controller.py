@@ -155,11 +155,8 @@ class RateBasedMPC:
         est = cfg.estimator
         self._r_v = np.square(np.asarray(est.measurement_std, float))
         self._q_w = np.square(np.asarray(est.process_std, float))
-        self.failures = 0
-        self.steps = 0
-        self.refreshes = 0
-        self.dare_failures = 0
-        self.lqr_exact = 0
+        self.dare_failures = 0   # over the controller's life (reset keeps it)
+        self._zero_counts()
         self._z_prev = None
         self._plan = np.zeros((self.N, 2))
         self._warm_up(mid)
@@ -203,12 +200,16 @@ class RateBasedMPC:
         self._z_prev = None
         self._yd_prev = None
         self._rho_applied = None
+        self._zero_counts()
+        self._cost_scale = 1.0
+        self._ready = True
+
+    def _zero_counts(self):
+        """The per-run counts: failures, steps, refreshes, lqr_exact."""
         self.failures = 0
         self.steps = 0
         self.refreshes = 0
         self.lqr_exact = 0
-        self._cost_scale = 1.0
-        self._ready = True
 
     def update_osqp_settings(self, **settings):
         """Change OSQP settings that need no new setup (tolerances, max_iter, time_limit, ...)."""

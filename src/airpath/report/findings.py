@@ -288,35 +288,37 @@ def _no_tip_rows(case: Case) -> Outcome:
     return untested(f"no {controller_label(case.controller)} rows in the tip-in/out table")
 
 
-def _tip_speed(table: pd.DataFrame, case: Case, c: Criteria) -> Outcome:
-    """t90 [s] and overshoot [%] of p_im and x_egr, tip-in and tip-out."""
+def _per_tip_row(table: pd.DataFrame, case: Case, row: Callable) -> Outcome:
+    """Every (direction, output) row of the case's MPC through ``row(r, output)`` -> (text,
+    met); the outcome lists the texts and holds when every row is met."""
     rows = _tip_rows(table, case)
     if rows is None:
         return _no_tip_rows(case)
     parts, failing = [], []
     for tag, r, o in rows:
-        t90 = float(getattr(r, f"response_time_{o}_s"))
-        ov = float(getattr(r, f"overshoot_{o}_pct"))
-        parts.append(f"{tag}: {_num(t90, 's')} / {ov:.1f} %")
-        if not (t90 <= c.t90_max_s and ov < c.overshoot_max_pct):
+        text, met = row(r, o)
+        parts.append(f"{tag}: {text}")
+        if not met:
             failing.append(tag)
     return Outcome("; ".join(parts), not failing,
                    f"not met at {', '.join(failing)}" if failing else "")
+
+
+def _tip_speed(table: pd.DataFrame, case: Case, c: Criteria) -> Outcome:
+    """t90 [s] and overshoot [%] of p_im and x_egr, tip-in and tip-out."""
+    def row(r, o):
+        t90 = float(getattr(r, f"response_time_{o}_s"))
+        ov = float(getattr(r, f"overshoot_{o}_pct"))
+        return f"{_num(t90, 's')} / {ov:.1f} %", t90 <= c.t90_max_s and ov < c.overshoot_max_pct
+    return _per_tip_row(table, case, row)
 
 
 def _tip_steady_state(table: pd.DataFrame, case: Case, c: Criteria) -> Outcome:
     """Steady-state error [% of the step] of p_im and x_egr, tip-in and tip-out."""
-    rows = _tip_rows(table, case)
-    if rows is None:
-        return _no_tip_rows(case)
-    parts, failing = [], []
-    for tag, r, o in rows:
+    def row(r, o):
         sse = float(getattr(r, f"steady_state_error_{o}_pct"))
-        parts.append(f"{tag}: {sse:+.1f} %")
-        if not abs(sse) <= c.sse_tol_pct:
-            failing.append(tag)
-    return Outcome("; ".join(parts), not failing,
-                   f"not met at {', '.join(failing)}" if failing else "")
+        return f"{sse:+.1f} %", abs(sse) <= c.sse_tol_pct
+    return _per_tip_row(table, case, row)
 
 
 def _tip_speed_study(case: Case, ref: Mapping[str, PaperNumber]) -> str:
