@@ -32,7 +32,7 @@ QPs are also solved to 1e-9 (untimed) to tell which one is off.
 
 Weight sweep (--sweep-weights W, 0 skips): W weight sets drawn log-uniformly within the tuning
 bounds of config.yaml (tuning.search.bounds_log10; q_x_egr = q_p_im * priority *
-x_egr_scale^2 as airpath.calibration.mpc_weights) x every grid point of the table: a short
+x_egr_scale^2 as airpath.tuning.experiment.mpc_weights) x every grid point of the table: a short
 closed loop (--sweep-steps) on the point's frozen local model (same structure and mismatch as
 above) from steady state, with at step 5 a random set-point step (p_im N(0, 0.15) bar, x_egr
 N(0, 0.03), target x_egr >= 0.01), a random feed-forward step (N(0, 8) percentage points per
@@ -68,10 +68,10 @@ import osqp
 import scipy.sparse as sp
 import yaml
 
-from airpath.calibration import mpc_weights, search_order
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig, MPCWeights, RateBasedMPC
 from airpath.mpc.synthetic import synthetic_lpv
+from airpath.tuning.experiment import mpc_weights, search_order
 
 ROOT = Path(__file__).resolve().parents[1]
 WEIGHTS_LOW = MPCWeights(q_p_im=1.0, q_x_egr=10.0, r_egr=1e-4, r_vgt=1e-4)

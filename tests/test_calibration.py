@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from airpath.calibration import CASES, OUTPUT_NAMES, mpc_weights
+from airpath.tuning.experiment import CASES, OUTPUT_NAMES, mpc_weights
 from airpath.tuning.pair import empty_region_row
 
 

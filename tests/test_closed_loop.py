@@ -112,7 +112,7 @@ def test_pi_anti_windup_keeps_inputs_in_bounds_and_recovers():
 def test_pi_integral_action_follows_the_region_entered(form):
     """After 2 s of a constant p_im error in region 1 (ki_vgt 10), the VGT offset in region 2
     (ki_vgt 1) is ki_2 * integral in the error form, the carried ki_1 * integral otherwise."""
-    from airpath.tuning.regions import RegionTable
+    from airpath.regions import RegionTable
 
     regions = RegionTable(np.array([1000.0, 2000.0]), np.array([10.0, 50.0]),
                           np.array([[1, 1], [2, 2]]))

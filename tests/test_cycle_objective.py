@@ -8,7 +8,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from airpath.calibration import limit_t90_targets
 from airpath.errors import InputError
 from airpath.lpv import LocalModel
 from airpath.metrics import step_metrics
@@ -19,6 +18,7 @@ from airpath.tuning.cycle_score import (
     cycle_score,
     window_stats,
 )
+from airpath.tuning.experiment import limit_t90_targets
 from airpath.tuning.objective import constraint_margins
 from airpath.tuning.stability import integral_controllable
 

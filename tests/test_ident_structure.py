@@ -9,8 +9,8 @@ from airpath.ident.arx import fit_arx_lstsq, fit_arx_ridge, fit_arx_sysidentpy
 from airpath.ident.metrics import point_errors
 from airpath.ident.point import IdentConfig
 from airpath.ident.select import PointData, neighbour_prior, select_structure
-from airpath.ident.simulate import free_run, rate_predict
 from airpath.lpv import LPVModel
+from airpath.lti import free_run, rate_predict
 from airpath.structure import ModelStructure
 
 DT = 0.02

@@ -192,6 +192,37 @@ def test_no_cycle_behind_imports_deferred_into_functions():
     assert find_cycle(import_graph(SRC, PACKAGE, deferred=True)) == []
 
 
+def contributing_layers() -> dict[str, int]:
+    """Top-level package or module of airpath -> its layer, from CONTRIBUTING.md's table."""
+    text = (SRC.parent / "CONTRIBUTING.md").read_text()
+    layers = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and cells[0].isdigit():
+            for name in cells[1].split(","):
+                layers[name.strip()] = int(cells[0])
+    return layers
+
+
+def test_packages_import_only_lower_layers():
+    layers = contributing_layers()
+    top = {m.split(".")[1] for m in package_modules(SRC, PACKAGE) if "." in m}
+    assert top == set(layers), f"CONTRIBUTING.md's layers list {sorted(layers)}, the package " \
+        f"has {sorted(top)}"
+    bad = []
+    for mod, deps in import_graph(SRC, PACKAGE, deferred=True).items():
+        if "." not in mod:
+            continue
+        me = mod.split(".")[1]
+        for dep in deps:
+            other = dep.split(".")[1] if "." in dep else None
+            if other is None or other == me:
+                continue
+            if not (layers[other] < layers[me] or layers[other] == layers[me] == 0):
+                bad.append(f"{mod} (layer {layers[me]}) imports {dep} (layer {layers[other]})")
+    assert not bad, "imports against CONTRIBUTING.md's layers:\n" + "\n".join(sorted(bad))
+
+
 def _write(root: Path, files: dict[str, str]) -> None:
     for rel, text in files.items():
         (root / rel).parent.mkdir(parents=True, exist_ok=True)

@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from airpath.calibration import StepExperiment, desired_responses, step_response_metrics
 from airpath.errors import InputError
+from airpath.regions import OperatingPoint
+from airpath.tuning.experiment import StepExperiment, desired_responses, step_response_metrics
 from airpath.tuning.limits import (
     SERIES_COLUMNS,
     TABLE_COLUMNS,
@@ -21,7 +22,6 @@ from airpath.tuning.limits import (
     response_limits,
     tip_limit_cases,
 )
-from airpath.tuning.regions import OperatingPoint
 
 DT = 0.02
 COARSE = dict(block_s=0.2, fine_s=1.0, growth=2.0, max_block_s=1.0, max_iterations=8)

@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from airpath.calibration import mpc_weights
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.control.pi import GainScheduledPI, PIGains
 from airpath.errors import InputError
 from airpath.mpc import MPCConfig
 from airpath.mpc.synthetic import synthetic_lpv
+from airpath.regions import RegionTable
+from airpath.tuning.experiment import mpc_weights
 from airpath.tuning.pair import RegionCandidates, single_region_table, tune_pair
-from airpath.tuning.regions import RegionTable
 
 SPEEDS, FUELS = np.array([1000.0, 2000.0, 3000.0]), np.array([10.0, 50.0, 90.0])
 # Three regions on the grid: a step that leaves region 2 must keep the candidate's values.

@@ -5,14 +5,14 @@ import pandas as pd
 import pytest
 
 from airpath.errors import InputError
-from airpath.study import REGION_LABELS, REGION_NAMES, REGIONS
-from airpath.tuning import (
+from airpath.regions import (
     RegionTable,
     RegionThresholds,
     assign_regions,
     region_at,
     representative_points,
 )
+from airpath.study import REGION_LABELS, REGION_NAMES, REGIONS
 
 SPEEDS = np.linspace(800.0, 2800.0, 11)  # 11 x 9 grid as in the study
 FUELS = np.linspace(10.0, 170.0, 9)

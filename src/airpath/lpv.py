@@ -218,7 +218,7 @@ class LPVModel:
         x (n, 2) measured states, u (n, >= m) inputs, speed_rpm, fuel_mm3 (n,). Returns
         (starts (s,), x_hat (s, 2)) with x_hat the prediction of x[starts + horizon].
         """
-        from airpath.ident.simulate import rate_predict
+        from airpath.lti import rate_predict
 
         u = np.asarray(u, dtype=float)[:, : self._m]
         st = self.structure

@@ -1,10 +1,10 @@
 """Rule figure_tuning_example: the study's Fig. 8 (before and after tuning at one point)."""
 
-from airpath.calibration import desired_responses
 from airpath.io import read_parquet
 from airpath.logs import run_logged
 from airpath.report.tuning_figures import tuning_example_figure
 from airpath.study import REGION_LABELS
+from airpath.tuning.experiment import desired_responses
 
 
 def main(log, smk):

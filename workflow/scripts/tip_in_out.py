@@ -2,7 +2,6 @@
 
 import pandas as pd
 
-from airpath.calibration import desired_responses, step_response_metrics, tip_in_out_steps
 from airpath.closed_loop import run_closed_loop
 from airpath.control.factory import build_controller, region_table
 from airpath.engine.params import params_from_config
@@ -13,6 +12,7 @@ from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.report.tables import tip_in_out_table, tip_in_out_with_limits
 from airpath.study import MODELS
+from airpath.tuning.experiment import desired_responses, step_response_metrics, tip_in_out_steps
 
 
 def main(log, smk):

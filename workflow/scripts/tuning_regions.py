@@ -2,8 +2,8 @@
 
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
+from airpath.regions import RegionTable, RegionThresholds
 from airpath.study import REGION_NAMES
-from airpath.tuning.regions import RegionTable, RegionThresholds
 
 
 def main(log, smk):

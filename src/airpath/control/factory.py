@@ -12,8 +12,8 @@ from airpath.control.mpc_controller import RegionScheduledMPC, weights_by_region
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
+from airpath.regions import RegionTable
 from airpath.study import controller_spec
-from airpath.tuning.regions import RegionTable
 
 
 def region_table(regions: pd.DataFrame) -> RegionTable:

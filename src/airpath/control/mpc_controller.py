@@ -10,7 +10,7 @@ from airpath.control.base import StepInfo
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig, MPCWeights, RateBasedMPC
-from airpath.tuning.regions import RegionTable
+from airpath.regions import RegionTable
 
 WEIGHT_COLUMNS = ("q_p_im", "q_x_egr", "r_egr", "r_vgt")
 

@@ -20,7 +20,7 @@ import pandas as pd
 
 from airpath.control.base import StepInfo
 from airpath.errors import InputError
-from airpath.tuning.regions import RegionTable
+from airpath.regions import RegionTable
 
 GAIN_NAMES = ("kp_vgt", "ki_vgt", "kp_egr", "ki_egr")
 

@@ -21,7 +21,7 @@ from airpath.ident.point import (
     spectral_radius,
 )
 from airpath.ident.refine import RefineResult, refine_free_run, state_scales
-from airpath.ident.simulate import free_run, free_run_sensitivity, one_step
+from airpath.lti import free_run, free_run_sensitivity, one_step
 
 __all__ = [
     "TABLE_COLUMNS",

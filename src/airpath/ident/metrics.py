@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 
 from airpath.errors import InputError
-from airpath.ident.simulate import free_run, one_step, rate_predict
 from airpath.lpv import STATE_NAMES
+from airpath.lti import free_run, one_step, rate_predict
 from airpath.metrics import TRACKING_ERROR_COLUMNS, change_column, change_pct
 from airpath.structure import ModelStructure
 

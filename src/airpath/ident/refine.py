@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from airpath.ident.simulate import free_run, free_run_sensitivity
+from airpath.lti import free_run, free_run_sensitivity
 
 # Weighted residuals are O(1) (states scaled by their std); 1e8 only ever marks a diverged run.
 _R_CLIP = 1e8

@@ -8,8 +8,8 @@ import pandas as pd
 from airpath.errors import InputError
 from airpath.ident.experiments import INPUT_COLUMNS, STATE_COLUMNS
 from airpath.ident.metrics import H_STEPS
-from airpath.ident.simulate import free_run, rate_predict
 from airpath.lpv import coefficient_columns, steady_state_columns
+from airpath.lti import free_run, rate_predict
 from airpath.report.style import COLORS, figure, save
 from airpath.structure import STRUCTURE_NAMES, ModelStructure
 from airpath.study import MODELS

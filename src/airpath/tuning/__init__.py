@@ -1,10 +1,12 @@
-"""MPC calibration library (study Section IV): desired response G(z), the six calibration
-regions and the automatic per-region weight search. The step-response metrics it scores are
-:mod:`airpath.metrics`; the analytic G(s) helpers are in :mod:`airpath.tuning.response`.
+"""MPC calibration (study Section IV): desired response G(z), the objective and the automatic
+per-region weight search. The step-response metrics it scores are :mod:`airpath.metrics`, the
+regions :mod:`airpath.regions`; the analytic G(s) helpers are in :mod:`airpath.tuning.response`.
 
 Pure functions: the closed-loop harness is passed in as a callable to :func:`tune_weights`.
-The study's closed-loop experiments on top of it (airpath.calibration) are in ``pair`` (one
-controller family in one region) and ``example`` (the tuning example); not imported here.
+The study's closed-loop experiments on top of it are ``experiment`` (fuel steps and cycle
+windows, one region's tuning), ``pair`` (one controller family in one region), ``stability``
+(the certificate), ``limits`` (the plant's response limit) and ``example`` (the tuning
+example); not imported here.
 """
 
 from airpath.tuning.objective import (
@@ -16,14 +18,6 @@ from airpath.tuning.objective import (
     flatten_metrics,
     objective,
 )
-from airpath.tuning.regions import (
-    OperatingPoint,
-    RegionTable,
-    RegionThresholds,
-    assign_regions,
-    region_at,
-    representative_points,
-)
 from airpath.tuning.response import DesiredResponse
 from airpath.tuning.search import TuningResult, tune_weights
 
@@ -33,15 +27,9 @@ __all__ = [
     "DesiredResponse",
     "Evaluation",
     "ObjectiveBreakdown",
-    "OperatingPoint",
-    "RegionTable",
-    "RegionThresholds",
     "TuningResult",
     "TuningSpec",
-    "assign_regions",
     "flatten_metrics",
     "objective",
-    "region_at",
-    "representative_points",
     "tune_weights",
 ]

@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import pandas as pd
 
-from airpath.calibration import StepExperiment, mpc_weights, step_cases
 from airpath.closed_loop import run_closed_loop
 from airpath.control.mpc_controller import weights_by_region
 from airpath.engine.params import EngineParams
 from airpath.engine.torque import OperatingMaps
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
+from airpath.regions import OperatingPoint, RegionTable
+from airpath.tuning.experiment import StepExperiment, mpc_weights, step_cases
 from airpath.tuning.pair import region_mpc, single_region_table
-from airpath.tuning.regions import OperatingPoint, RegionTable
 
 RUN_LABELS = ("start weights", "tuned weights")
 

@@ -33,7 +33,7 @@ evaluations, about one per iteration) or L-BFGS-B's maxiter.
 
 The optimal response is returned as a closed-loop-like table (the columns of
 ``airpath.closed_loop.run_closed_loop`` that describe the physics), so the metrics are those of
-the controllers: ``airpath.calibration.step_response_metrics``.
+the controllers: ``airpath.tuning.experiment.step_response_metrics``.
 """
 
 from __future__ import annotations
@@ -287,9 +287,9 @@ class LimitCase:
 
 def calibration_limit_cases(params: EngineParams, maps, points, exp, dt_s: float
                             ) -> list[LimitCase]:
-    """The calibration's fuel steps (airpath.calibration.step_cases) at ``points``
+    """The calibration's fuel steps (airpath.tuning.experiment.step_cases) at ``points``
     (OperatingPoints of one region) as LimitCases."""
-    from airpath.calibration import step_cases
+    from airpath.tuning.experiment import step_cases
 
     return [LimitCase(int(c.point.region), float(c.point.speed_rpm), float(c.point.fuel_mm3),
                       c.case, c.traj, c.x0)
@@ -300,9 +300,9 @@ def tip_limit_cases(params: EngineParams, maps, speed_rpm: float, fuel_low_mm3: 
                     fuel_high_mm3: float, t_before_s: float, t_after_s: float, dt_s: float
                     ) -> list[LimitCase]:
     """The tip-in (low -> high fuel) and tip-out (high -> low) of config closed_loop.tip_in_out,
-    as the tip_in_out rule runs them (airpath.calibration.tip_in_out_steps); region 0, point =
+    as the tip_in_out rule runs them (airpath.tuning.experiment.tip_in_out_steps); region 0, point =
     the starting point."""
-    from airpath.calibration import tip_in_out_steps
+    from airpath.tuning.experiment import tip_in_out_steps
 
     return [LimitCase(0, float(speed_rpm), f0, case, traj, x0)
             for case, f0, traj, x0 in tip_in_out_steps(params, maps, speed_rpm, fuel_low_mm3,
@@ -333,7 +333,7 @@ def response_limits(params: EngineParams, cases: list[LimitCase], dt_s: float, s
     where 90 % is not held by the end of the window, NaN for a target change below min_step);
     series the optimal responses, one row per sample, with region, point and case columns.
     """
-    from airpath.calibration import step_response_metrics
+    from airpath.tuning.experiment import step_response_metrics
     from airpath.tuning.objective import effective_t90_s
 
     s = settings or LimitSettings()

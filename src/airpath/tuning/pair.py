@@ -1,7 +1,7 @@
 """One (controller family, region) calibration from loaded inputs to its table row: the
 experiment of the tune_pair (MPC of model A, B or C) and tune_pi (the PI baseline) rules.
 
-The search and its fuel-step and cycle experiment are airpath.calibration.tune_region; here
+The search and its fuel-step and cycle experiment are airpath.tuning.experiment.tune_region; here
 the candidates are built (through airpath.control.factory.build_controller, with the
 candidate's values everywhere: a step may leave the region), the MPC's stability certificate
 is set up at every grid node of the region where the model allows offset-free control
@@ -17,7 +17,16 @@ from dataclasses import asdict
 import numpy as np
 import pandas as pd
 
-from airpath.calibration import (
+from airpath.control.base import Controller
+from airpath.control.factory import build_controller
+from airpath.engine.params import EngineParams
+from airpath.engine.torque import OperatingMaps
+from airpath.errors import InputError
+from airpath.lpv import LPVModel
+from airpath.mpc import MPCConfig, MPCWeights
+from airpath.regions import OperatingPoint, RegionTable, representative_points
+from airpath.tuning.cycle_score import CycleObjectiveConfig
+from airpath.tuning.experiment import (
     CASES,
     OUTPUT_NAMES,
     mpc_weights,
@@ -26,16 +35,7 @@ from airpath.calibration import (
     tune_region,
     tuning_spec,
 )
-from airpath.control.base import Controller
-from airpath.control.factory import build_controller
-from airpath.engine.params import EngineParams
-from airpath.engine.torque import OperatingMaps
-from airpath.errors import InputError
-from airpath.lpv import LPVModel
-from airpath.mpc import MPCConfig, MPCWeights
-from airpath.tuning.cycle_score import CycleObjectiveConfig
 from airpath.tuning.objective import Evaluation, objective
-from airpath.tuning.regions import OperatingPoint, RegionTable, representative_points
 from airpath.tuning.search import TuningResult
 from airpath.tuning.stability import (
     closed_loop_radius,
@@ -66,7 +66,7 @@ def region_mpc(family: str, region: int, weights: MPCWeights, single_region: Reg
 class RegionCandidates:
     """Callable: the search's values {name: linear value} -> the candidate controller.
 
-    MPC families take the parameters of airpath.calibration.mpc_weights (tuning_cfg's
+    MPC families take the parameters of airpath.tuning.experiment.mpc_weights (tuning_cfg's
     x_egr_scale, p_im_scale_bar); "pi" takes the gains kp_vgt, ki_vgt, kp_egr, ki_egr.
     mpc: the config's mpc section (for the PI only u_min, u_max [%] are read).
     """

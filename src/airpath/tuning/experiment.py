@@ -17,15 +17,18 @@ import numpy as np
 import pandas as pd
 
 from airpath.closed_loop import run_closed_loop, step_trajectory
-from airpath.control.base import Controller
+from airpath.control.base import Controller, FeedForwardOnly
 from airpath.engine.params import EngineParams
 from airpath.engine.steady_state import equilibrium
-from airpath.engine.torque import OperatingMaps
+from airpath.engine.torque import OperatingMaps, cycle_window
 from airpath.errors import InputError
 from airpath.metrics import StepMetrics, step_metrics_from_table
-from airpath.tuning.regions import OperatingPoint
+from airpath.mpc import MPCWeights
+from airpath.regions import OperatingPoint
+from airpath.tuning.cycle_score import choose_windows, cycle_score, tracking_activity, window_stats
+from airpath.tuning.objective import Evaluation, TuningSpec
 from airpath.tuning.response import DesiredResponse
-from airpath.tuning.search import TuningResult
+from airpath.tuning.search import TuningResult, tune_weights
 from airpath.tuning.stability import UnstableLoop, closed_loop_radius, stability_margin
 
 CASES = ("rise", "fall")
@@ -135,8 +138,6 @@ def make_evaluate(params: EngineParams, cases: list[StepCase],
     airpath.tuning.Evaluation with the windows' CycleScore. With plant linearizations, weights
     whose certified radius is >= radius_margin raise UnstableLoop before any simulation (the
     search penalises them)."""
-    from airpath.tuning.cycle_score import cycle_score, window_stats
-    from airpath.tuning.objective import Evaluation
 
     ff_stats = None
     if cycle_windows:
@@ -173,9 +174,6 @@ def prepare_cycle_windows(params: EngineParams, traj: pd.DataFrame, region_of_sa
                           region: int, cycle_cfg, dt_s: float, substeps: int) -> list:
     """The region's windows of the cycle segment (airpath.tuning.cycle_score.choose_windows),
     each with feed-forward only's run over it as its reference."""
-    from airpath.control.base import FeedForwardOnly
-    from airpath.engine.torque import cycle_window
-    from airpath.tuning.cycle_score import choose_windows, tracking_activity
 
     # Feed-forward only over the segment (cheap): the windows go where it tracks worst.
     seg = cycle_window(traj, cycle_cfg.segment_s)
@@ -220,7 +218,6 @@ def mpc_weights(search_values: dict[str, float], x_egr_scale: float,
     move weight relative to a p_im error of p_im_scale_bar: a move of 1 % per sample costs like
     r times that error. Searching the priority within bounds, rather than q_x_egr freely, keeps
     both outputs in the cost."""
-    from airpath.mpc import MPCWeights
 
     q = float(search_values.get("q_p_im", 1.0 / float(p_im_scale_bar) ** 2))
     return MPCWeights(q_p_im=q, q_x_egr=q * float(search_values["x_egr_priority"])
@@ -236,7 +233,6 @@ def desired_responses(desired_cfg: dict, dt_s: float) -> dict[str, DesiredRespon
 
 def tuning_spec(tuning_cfg: dict, t90_max_by_step=None):
     """The TuningSpec of the config's tuning.spec (optionally with per-step t90 targets)."""
-    from airpath.tuning import TuningSpec
 
     return TuningSpec(t90_max_s=dict(tuning_cfg["spec"]["t90_max_s"]),
                       overshoot_max_pct=dict(tuning_cfg["spec"]["overshoot_max_pct"]),
@@ -260,7 +256,6 @@ def tune_region(params: EngineParams, maps: OperatingMaps, points: list[Operatin
     e.g. at every grid point of the region), weights whose loop around any of them has a
     spectral radius at or above ``stability_margin(tuning_cfg['certificate']['slowest_mode_s'])``
     are rejected."""
-    from airpath.tuning import tune_weights
 
     desired = desired_responses(tuning_cfg["desired"], dt_s)
     spec = tuning_spec(tuning_cfg, limit_t90_targets(limits, points,
