@@ -214,7 +214,7 @@ class LPVModel:
         """The MPC's h-step predictions along measured data, from every possible start.
 
         The model frozen at rho_k (as the MPC holds the operating point over its horizon), in
-        the rate-based form (``ident.simulate.rate_predict``), fed with the measured inputs.
+        the rate-based form (``airpath.lti.rate_predict``), fed with the measured inputs.
         x (n, 2) measured states, u (n, >= m) inputs, speed_rpm, fuel_mm3 (n,). Returns
         (starts (s,), x_hat (s, 2)) with x_hat the prediction of x[starts + horizon].
         """
