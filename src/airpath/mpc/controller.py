@@ -398,7 +398,7 @@ class RateBasedMPC:
                                       self._phi[q.phi_sv:q.phi_sv + 2], self._z_ws)
             # The cost is scaled by the saturated plan's cost (an upper bound of the optimum),
             # so the duals of active bounds are O(1) for ADMM whatever the weights and the
-            # distance to the target (docs/mpc-prestabilised-qp.md).
+            # distance to the target (docs/mpc-qp-conditioning.md).
             c_new = self._cost_scale
             if not exact and math.isfinite(cost):
                 c_new = 1.0 / max(cost, _COST_FLOOR)
