@@ -21,6 +21,16 @@ validate(config, "workflow/schemas/config.schema.yaml")
 
 
 include: "workflow/rules/common.smk"
+
+
+# The study's names constrain the wildcards of every rule (airpath.study).
+wildcard_constraints:
+    case=study.wildcard_pattern(study.CASES),
+    model=study.wildcard_pattern(study.MODELS),
+    region=study.wildcard_pattern(study.REGIONS),
+    controller=study.wildcard_pattern(study.CONTROLLERS),
+
+
 include: "workflow/rules/plant.smk"
 include: "workflow/rules/ident.smk"
 include: "workflow/rules/tune.smk"

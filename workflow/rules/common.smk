@@ -77,12 +77,6 @@ CONTROLLERS = config["closed_loop"]["controllers"]
 ROBUSTNESS_CONTROLLERS = [c for c in CONTROLLERS if study.CONTROLLERS[c].in_robustness]
 
 
-wildcard_constraints:
-    case=study.wildcard_pattern(study.CASES),
-    model=study.wildcard_pattern(study.MODELS),
-    region=study.wildcard_pattern(study.REGIONS),
-    controller=study.wildcard_pattern(study.CONTROLLERS),
-
 
 def res(path):
     """A path under the results folder (config results_dir); wildcards pass through."""
@@ -104,12 +98,12 @@ def canonical(value):
 
 
 
-# The plant every simulating rule runs: its parameter file (an input) and its config.
+# The plant every simulating job runs: its parameter file (an input) and its config.
 PLANT_INPUT = {"parameters": config["engine"]["parameters_file"]}
 
 
 def plant_params():
-    """params of a rule that simulates the plant: engine and numerics (canonical)."""
+    """params of a job that simulates the plant: engine and numerics (canonical)."""
     return {"engine": canonical(config["engine"]), "numerics": canonical(config["numerics"])}
 
 
@@ -256,13 +250,13 @@ def run_time_files(wc):
     values = {"cycle": CYCLES, "controller": CONTROLLERS, "case": list(study.CASES),
               "model": MODELS, "region": REGIONS, "sample": SAMPLES}
     out = []
-    for rule in workflow.rules:
-        if rule.benchmark is None or rule.name == "report":
+    for r in workflow.rules:
+        if r.benchmark is None or r.name == "report":
             continue
         # the pattern as declared: without the wildcard constraints Snakemake adds to it
-        pattern = re.sub(r"{(\w+),[^}]*}", r"{\1}", str(rule.benchmark))
+        pattern = re.sub(r"{(\w+),[^}]*}", r"{\1}", str(r.benchmark))
         domain = {w: values[w] for w in re.findall(r"{(\w+)}", pattern)}
-        if rule.name in ROBUSTNESS_CYCLE_RULES:
+        if r.name in ROBUSTNESS_CYCLE_RULES:
             domain["cycle"] = ROBUSTNESS_CYCLES
         out += expand(pattern, **domain)
     return sorted(set(out))

@@ -18,8 +18,8 @@ rule report:
     params:
         config=canonical(config),
         cycles=canonical(CYCLES),
-        results=RESULTS,
-        benchmarks=res("benchmarks"),
+        results=lambda wc, output: os.path.dirname(output[0]),  # the results folder
+        benchmarks=lambda wc, output: os.path.join(os.path.dirname(output[0]), "benchmarks"),
     log:
         res("logs/report/report.log"),
     benchmark:
