@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from airpath.tuning.experiment import CASES, OUTPUT_NAMES, mpc_weights
+from airpath.tuning.experiment import CASES, mpc_weights
+from airpath.tuning.objective import OUTPUTS
 from airpath.tuning.pair import empty_region_row
 
 
@@ -19,7 +20,7 @@ def test_x_egr_weight_follows_the_priority_and_scale():
 def test_an_empty_region_row_has_every_metric_column_as_nan():
     row = empty_region_row("B", 4, {"q_p_im": 10.0, "x_egr_priority": 1.0, "r_egr": 0.1,
                                     "r_vgt": 0.1})
-    for o in OUTPUT_NAMES:
+    for o in OUTPUTS:
         for c in CASES:
             assert np.isnan(row[f"t90_{o}_{c}_s"])
     assert row["spec_met"] is False and row["n_evaluations"] == 0 and row["points"] == "none"

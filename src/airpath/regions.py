@@ -107,6 +107,14 @@ class RegionTable:
                              "region_label": [REGION_LABELS[int(r)] for r in reg]})
 
     @classmethod
+    def from_regions(cls, regions: pd.DataFrame) -> RegionTable:
+        """From the regions artefact (to_frame's table: speed_rpm, fuel_mm3, region)."""
+        r = regions.sort_values(["speed_rpm", "fuel_mm3"])
+        s = np.unique(r.speed_rpm.to_numpy(float))
+        f = np.unique(r.fuel_mm3.to_numpy(float))
+        return cls(s, f, r.region.to_numpy().reshape(s.size, f.size))
+
+    @classmethod
     def from_grid(cls, speed_grid_rpm, fuel_grid_mm3, x_egr_grid,
                   thresholds: RegionThresholds) -> RegionTable:
         """Assign regions on the grid; x_egr_grid (n_s, n_f) is the EGR rate at each node."""

@@ -121,9 +121,9 @@ def input_bounds():
     return canonical({k: config["mpc"][k] for k in ("u_min", "u_max")})
 
 
-def controller_inputs(wc):
-    """The artefacts a controller is built from (none for feed-forward only)."""
-    spec = study.CONTROLLERS[wc.controller]
+def artefacts_of(name):
+    """The artefacts controller ``name`` is built from (none for feed-forward only)."""
+    spec = study.CONTROLLERS[name]
     if spec.family == "mpc":
         return {"lpv": res(f"lpv/model_{spec.model}.parquet"),
                 "weights": res("tuning/weights.parquet"),
@@ -134,17 +134,18 @@ def controller_inputs(wc):
     return {}
 
 
+def controller_inputs(wc):
+    """The artefacts of the job's controller."""
+    return artefacts_of(wc.controller)
+
+
 def all_controller_inputs(wc):
-    """The artefacts of every controller of the Monte Carlo: lpv_A ..., weights, regions,
-    pi_gains."""
-    out = {"regions": res("tuning/regions.parquet")}
+    """The artefacts of every controller of the Monte Carlo: regions, weights, pi_gains, and
+    each MPC's LPV table as lpv_A ...."""
+    out = {}
     for name in ROBUSTNESS_CONTROLLERS:
-        spec = study.CONTROLLERS[name]
-        if spec.family == "mpc":
-            out[f"lpv_{spec.model}"] = res(f"lpv/model_{spec.model}.parquet")
-            out["weights"] = res("tuning/weights.parquet")
-        elif spec.family == "pi":
-            out["pi_gains"] = res("tuning/pi_gains.parquet")
+        for key, path in artefacts_of(name).items():
+            out[f"lpv_{study.CONTROLLERS[name].model}" if key == "lpv" else key] = path
     return out
 
 

@@ -6,7 +6,6 @@ import time
 
 import numba
 
-from airpath.control.factory import region_table
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_parquet
@@ -35,7 +34,7 @@ def main(log, smk):
         label = f"tip-in/out at {tip['speed_rpm']:g} rpm"
     else:
         region = int(smk.wildcards.region)
-        table = region_table(read_parquet(smk.input.regions))
+        table = RegionTable.from_regions(read_parquet(smk.input.regions))
         points = representative_points(table, region, tun["points_per_region"])
         exp = StepExperiment(tun["fuel_step_mm3"], tun["t_before_s"], tun["t_after_s"])
         cases = calibration_limit_cases(params, maps, points, exp, dt)

@@ -3,22 +3,23 @@
 import pandas as pd
 
 from airpath.closed_loop import run_closed_loop
-from airpath.control.factory import build_controller, region_table
+from airpath.control.factory import build_controller
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_csv, write_parquet
 from airpath.logs import run_logged
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
+from airpath.regions import RegionTable
 from airpath.report.tables import tip_in_out_table, tip_in_out_with_limits
-from airpath.study import MODELS
+from airpath.study import CONTROLLERS, STUDY_MPCS
 from airpath.tuning.experiment import desired_responses, step_response_metrics, tip_in_out_steps
 
 
 def main(log, smk):
     params = params_from_config(smk.params.engine)
     maps = OperatingMaps(read_parquet(smk.input.steady_state))
-    regions = region_table(read_parquet(smk.input.regions))
+    regions = RegionTable.from_regions(read_parquet(smk.input.regions))
     weights = read_parquet(smk.input.weights)
     cfg = MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc")
     num, tip = smk.params.numerics, smk.params.tip
@@ -27,16 +28,16 @@ def main(log, smk):
     steps = tip_in_out_steps(params, maps, tip["speed_rpm"], tip["fuel_low_mm3"],
                              tip["fuel_high_mm3"], tip["t_before_s"], tip["t_after_s"], dt)
     runs, metrics = [], {}
-    for model in MODELS:
-        path = smk.input[f"lpv_{model}"]
+    for name in STUDY_MPCS:
+        path = smk.input[f"lpv_{CONTROLLERS[name].model}"]
         lpv = LPVModel.from_table(read_parquet(path), source=path, structure=cfg.structure)
         for direction, _, traj, x0 in steps:
-            ctl = build_controller(f"mpc_{model}", lpv=lpv, weights=weights, regions=regions,
+            ctl = build_controller(name, lpv=lpv, weights=weights, regions=regions,
                                    mpc_cfg=cfg)
             df = run_closed_loop(params, traj, ctl, dt, num["substeps"], x0=x0)
-            metrics[(f"mpc_{model}", direction)] = step_response_metrics(df, desired)
+            metrics[(name, direction)] = step_response_metrics(df, desired)
             df.insert(0, "direction", direction)
-            df.insert(0, "controller", f"mpc_{model}")
+            df.insert(0, "controller", name)
             runs.append(df)
     spec = smk.params.spec
     table = tip_in_out_with_limits(tip_in_out_table(metrics), read_parquet(smk.input.limits),

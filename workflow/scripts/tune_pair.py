@@ -3,11 +3,11 @@
 import numba
 import pandas as pd
 
-from airpath.control.factory import region_table
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
+from airpath.regions import RegionTable
 from airpath.tuning.pair import tune_pair
 
 
@@ -18,7 +18,7 @@ def main(log, smk):
         smk.params.family, int(smk.wildcards.region),
         params=params_from_config(smk.params.engine),
         maps=OperatingMaps(read_parquet(smk.input.steady_state), source=smk.input.steady_state),
-        regions=region_table(read_parquet(smk.input.regions)),
+        regions=RegionTable.from_regions(read_parquet(smk.input.regions)),
         cycle=read_parquet(smk.input.cycle), limits=read_parquet(smk.input.limits),
         tuning_cfg=smk.params.tuning, numerics=smk.params.numerics, mpc=smk.params.mpc,
         evaluation_window_s=smk.params.evaluation_window_s,

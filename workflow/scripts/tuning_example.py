@@ -2,11 +2,11 @@
 
 import numba
 
-from airpath.control.factory import region_table
 from airpath.engine.params import params_from_config
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
+from airpath.regions import RegionTable
 from airpath.tuning.example import example_runs
 
 
@@ -14,7 +14,7 @@ def main(log, smk):
     numba.set_num_threads(1)
     runs = example_runs(
         params_from_config(smk.params.engine), OperatingMaps(read_parquet(smk.input.steady_state)),
-        region_table(read_parquet(smk.input.regions)), read_parquet(smk.input.lpv),
+        RegionTable.from_regions(read_parquet(smk.input.regions)), read_parquet(smk.input.lpv),
         read_parquet(smk.input.weights), smk.params.tuning, smk.params.numerics, smk.params.mpc,
         lpv_source=smk.input.lpv)
     log.info("example runs: %s", runs.groupby("run", sort=False).size().to_dict())

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import numpy as np
 import pandas as pd
 
 from airpath.control.base import Controller, FeedForwardOnly
@@ -14,14 +13,6 @@ from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.regions import RegionTable
 from airpath.study import controller_spec
-
-
-def region_table(regions: pd.DataFrame) -> RegionTable:
-    """RegionTable from the regions artefact (speed_rpm, fuel_mm3, region)."""
-    r = regions.sort_values(["speed_rpm", "fuel_mm3"])
-    s = np.unique(r.speed_rpm.to_numpy(float))
-    f = np.unique(r.fuel_mm3.to_numpy(float))
-    return RegionTable(s, f, r.region.to_numpy().reshape(s.size, f.size))
 
 
 def build_controller(name: str, *, lpv: LPVModel | None = None, weights: pd.DataFrame | None = None,
@@ -58,7 +49,7 @@ def controller_from_tables(name: str, *, mpc: dict, dt_s: float,
     family = controller_spec(name).family
     kw = {}
     if regions is not None:
-        kw["regions"] = region_table(regions)
+        kw["regions"] = RegionTable.from_regions(regions)
     if family == "mpc":
         if lpv is None or weights is None:
             raise InputError(name, "inputs", "the LPV table and the tuned weights")

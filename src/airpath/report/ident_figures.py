@@ -10,9 +10,9 @@ from airpath.ident.experiments import INPUT_COLUMNS, STATE_COLUMNS
 from airpath.ident.metrics import H_STEPS
 from airpath.lpv import coefficient_columns, steady_state_columns
 from airpath.lti import free_run, rate_predict
-from airpath.report.style import COLORS, figure, save
+from airpath.report.style import figure, save
 from airpath.structure import STRUCTURE_NAMES, ModelStructure
-from airpath.study import MODELS
+from airpath.study import COLORS, MODELS
 
 
 def point_model(rows: pd.DataFrame, speed_rpm: float, fuel_mm3: float, structure: str,

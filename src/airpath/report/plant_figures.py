@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from airpath.report.style import COLORS, figure, save
+from airpath.report.style import figure, save
+from airpath.study import COLORS
 
 
 def step_comparison_figure(df: pd.DataFrame, png_path) -> None:

@@ -9,8 +9,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from airpath.study import COLORS  # noqa: E402,F401  (the figures' colours, one place)
-
 DPI = 300
 
 RC = {

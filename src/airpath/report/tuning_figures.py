@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from airpath.report.style import COLORS, figure, save
-from airpath.study import REGION_LABELS, REGION_NAMES
+from airpath.report.style import figure, save
+from airpath.study import COLORS, REGION_LABELS, REGION_NAMES
 
 
 def regions_figure(table: pd.DataFrame, png_path) -> None:

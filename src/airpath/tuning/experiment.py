@@ -26,13 +26,12 @@ from airpath.metrics import StepMetrics, step_metrics_from_table
 from airpath.mpc import MPCWeights
 from airpath.regions import OperatingPoint
 from airpath.tuning.cycle_score import choose_windows, cycle_score, tracking_activity, window_stats
-from airpath.tuning.objective import Evaluation, TuningSpec
+from airpath.tuning.objective import OUTPUTS, Evaluation, TuningSpec
 from airpath.tuning.response import DesiredResponse
 from airpath.tuning.search import TuningResult, tune_weights
 from airpath.tuning.stability import UnstableLoop, closed_loop_radius, stability_margin
 
 CASES = ("rise", "fall")
-OUTPUT_NAMES = ("p_im", "x_egr")
 # The order of the searched values in the optimiser's vector (and of the weights' columns): fixed
 # here, never the config's key order, so the same values in any order tune alike.
 MPC_SEARCH_NAMES = ("q_p_im", "x_egr_priority", "r_egr", "r_vgt")
@@ -123,7 +122,7 @@ def step_response_metrics(df: pd.DataFrame, desired: dict[str, DesiredResponse],
     skips it): the overshoot of a 0.005 bar step is noise, not a calibration target."""
     min_step = min_step or {}
     return {o: step_metrics_from_table(df, o, desired[o], t_step_s=0.0,
-                                       min_step=min_step.get(o)) for o in OUTPUT_NAMES}
+                                       min_step=min_step.get(o)) for o in OUTPUTS}
 
 
 def make_evaluate(params: EngineParams, cases: list[StepCase],
@@ -156,8 +155,8 @@ def make_evaluate(params: EngineParams, cases: list[StepCase],
                                  x0=c.x0)
             m = step_response_metrics(df, desired, min_step)
             slot = per_point.setdefault((c.point.i_speed, c.point.j_fuel),
-                                        {o: {} for o in OUTPUT_NAMES})
-            for o in OUTPUT_NAMES:
+                                        {o: {} for o in OUTPUTS})
+            for o in OUTPUTS:
                 slot[o][c.case] = m[o]
         steps = list(per_point.values())
         if not cycle_windows:
@@ -187,6 +186,12 @@ def prepare_cycle_windows(params: EngineParams, traj: pd.DataFrame, region_of_sa
     return windows
 
 
+def limits_at(limits: pd.DataFrame, speed_rpm: float, fuel_mm3: float) -> pd.DataFrame:
+    """The rows of a response-limits table (speed_rpm, fuel_mm3, ...) at one operating point."""
+    return limits[np.isclose(limits["speed_rpm"], speed_rpm)
+                  & np.isclose(limits["fuel_mm3"], fuel_mm3)]
+
+
 def limit_t90_targets(limits: pd.DataFrame | None, points: list[OperatingPoint],
                       t90_max_s: dict[str, float], factor: float = LIMIT_T90_FACTOR
                       ) -> dict[tuple[str, str, int], float]:
@@ -200,9 +205,7 @@ def limit_t90_targets(limits: pd.DataFrame | None, points: list[OperatingPoint],
     if limits is None or limits.empty:
         return out
     for p_i, pt in enumerate(points):
-        sel = limits[(np.isclose(limits["speed_rpm"], pt.speed_rpm))
-                     & (np.isclose(limits["fuel_mm3"], pt.fuel_mm3))]
-        for r in sel.itertuples():
+        for r in limits_at(limits, pt.speed_rpm, pt.fuel_mm3).itertuples():
             t_lim = float(r.t90_eff_s)
             if np.isfinite(t_lim) and factor * t_lim > float(t90_max_s[r.output]):
                 out[(str(r.output), str(r.case), p_i)] = factor * t_lim

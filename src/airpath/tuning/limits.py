@@ -50,8 +50,9 @@ from airpath.engine.model import OUT
 from airpath.engine.params import EngineParams
 from airpath.engine.simulate import Plant, PlantState
 from airpath.errors import InputError
+from airpath.tuning.experiment import step_cases, step_response_metrics, tip_in_out_steps
+from airpath.tuning.objective import OUTPUTS, effective_t90_s
 
-OUTPUTS = ("p_im", "x_egr")
 DEFAULT_FLOOR = {"p_im": 0.02, "x_egr": 0.01}   # the calibration's min_step [bar, -]
 SERIES_COLUMNS = ("t_s", "speed_rpm", "fuel_mm3", "p_im_trg_bar", "x_egr_trg", "p_im_bar",
                   "x_egr", "u_egr_pct", "u_vgt_pct", "u_egr_ff_pct", "u_vgt_ff_pct", "lambda")
@@ -289,8 +290,6 @@ def calibration_limit_cases(params: EngineParams, maps, points, exp, dt_s: float
                             ) -> list[LimitCase]:
     """The calibration's fuel steps (airpath.tuning.experiment.step_cases) at ``points``
     (OperatingPoints of one region) as LimitCases."""
-    from airpath.tuning.experiment import step_cases
-
     return [LimitCase(int(c.point.region), float(c.point.speed_rpm), float(c.point.fuel_mm3),
                       c.case, c.traj, c.x0)
             for c in step_cases(params, maps, points, exp, dt_s)]
@@ -302,8 +301,6 @@ def tip_limit_cases(params: EngineParams, maps, speed_rpm: float, fuel_low_mm3: 
     """The tip-in (low -> high fuel) and tip-out (high -> low) of config closed_loop.tip_in_out,
     as the tip_in_out rule runs them (airpath.tuning.experiment.tip_in_out_steps); region 0, point =
     the starting point."""
-    from airpath.tuning.experiment import tip_in_out_steps
-
     return [LimitCase(0, float(speed_rpm), f0, case, traj, x0)
             for case, f0, traj, x0 in tip_in_out_steps(params, maps, speed_rpm, fuel_low_mm3,
                                                        fuel_high_mm3, t_before_s, t_after_s,
@@ -333,9 +330,6 @@ def response_limits(params: EngineParams, cases: list[LimitCase], dt_s: float, s
     where 90 % is not held by the end of the window, NaN for a target change below min_step);
     series the optimal responses, one row per sample, with region, point and case columns.
     """
-    from airpath.tuning.experiment import step_response_metrics
-    from airpath.tuning.objective import effective_t90_s
-
     s = settings or LimitSettings()
     floor = {**DEFAULT_FLOOR, **(min_step or {})}
     rows, runs = [], []

@@ -24,18 +24,19 @@ from airpath.engine.torque import OperatingMaps
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig, MPCWeights
-from airpath.regions import OperatingPoint, RegionTable, representative_points
+from airpath.regions import OperatingPoint, RegionTable, region_at, representative_points
+from airpath.study import CONTROLLERS, STUDY_MPCS
 from airpath.tuning.cycle_score import CycleObjectiveConfig
 from airpath.tuning.experiment import (
     CASES,
-    OUTPUT_NAMES,
+    limits_at,
     mpc_weights,
     prepare_cycle_windows,
     search_order,
     tune_region,
     tuning_spec,
 )
-from airpath.tuning.objective import Evaluation, objective
+from airpath.tuning.objective import OUTPUTS, Evaluation, objective
 from airpath.tuning.search import TuningResult
 from airpath.tuning.stability import (
     closed_loop_radius,
@@ -44,7 +45,8 @@ from airpath.tuning.stability import (
     stability_margin,
 )
 
-FAMILIES = ("mpc_A", "mpc_B", "mpc_C", "pi")
+# The tuned families: the study's three MPCs (one per model) and the PI.
+FAMILIES = (*STUDY_MPCS, "pi")
 
 
 def single_region_table(regions: RegionTable, region: int) -> RegionTable:
@@ -58,7 +60,7 @@ def region_mpc(family: str, region: int, weights: MPCWeights, single_region: Reg
                lpv: LPVModel, mpc_cfg: MPCConfig) -> Controller:
     """The MPC ``family`` ("mpc_A", ...) with ``weights`` for ``region``, on a
     `single_region_table` (so at every operating point)."""
-    row = {"model": family.removeprefix("mpc_"), "region": int(region), **asdict(weights)}
+    row = {"model": CONTROLLERS[family].model, "region": int(region), **asdict(weights)}
     return build_controller(family, lpv=lpv, weights=pd.DataFrame([row]), regions=single_region,
                             mpc_cfg=mpc_cfg)
 
@@ -160,7 +162,7 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
         cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
         lpv = LPVModel.from_table(lpv_table, source=lpv_source, structure=cfg.structure)
     candidates = RegionCandidates(family, region, regions, tun, mpc, dt, lpv, cfg)
-    model = family.removeprefix("mpc_")
+    model = CONTROLLERS[family].model or family   # the PI's rows: model "pi"
     # Only the MPC is certified (the PI rule's tuning section has no certificate).
     slowest_mode_s = None if family == "pi" else tun["certificate"]["slowest_mode_s"]
 
@@ -186,8 +188,8 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
                  stability_margin(slowest_mode_s, dt))
 
     cycle_cfg = CycleObjectiveConfig.from_config(tun["cycle"], evaluation_window_s)
-    region_of_sample = np.array([regions.lookup(s, f) for s, f in
-                                 zip(cycle["speed_rpm"], cycle["fuel_mm3"], strict=True)])
+    region_of_sample = region_at(cycle["speed_rpm"].to_numpy(float),
+                                 cycle["fuel_mm3"].to_numpy(float), regions)
     windows = prepare_cycle_windows(params, cycle, region_of_sample, region, cycle_cfg, dt,
                                     substeps)
     log.info("cycle windows (%s %g-%g s): %s", cycle_cfg.cycle, *cycle_cfg.segment_s,
@@ -218,7 +220,7 @@ def result_row(model: str, region: int, result: TuningResult,
     cycle = None
     if isinstance(metrics, Evaluation):
         metrics, cycle = metrics.steps, metrics.cycle
-    for o in OUTPUT_NAMES:
+    for o in OUTPUTS:
         for case in CASES:
             ms = [p[o][case] for p in metrics if case in p[o]] if isinstance(
                 metrics, list) else []
@@ -248,14 +250,13 @@ def limit_columns(limits: pd.DataFrame | None, points: list[OperatingPoint]) -> 
     """The response limit beside the controller's worst case: ``t90_limit_{o}_{case}_s``, the
     largest limit t90 over the representative points (NaN without a step there)."""
     row = {}
-    for o in OUTPUT_NAMES:
+    for o in OUTPUTS:
         for case in CASES:
             vals = []
             if limits is not None and not limits.empty:
                 for pt in points:
-                    sel = limits[np.isclose(limits["speed_rpm"], pt.speed_rpm)
-                                 & np.isclose(limits["fuel_mm3"], pt.fuel_mm3)
-                                 & (limits["output"] == o) & (limits["case"] == case)]
+                    at = limits_at(limits, pt.speed_rpm, pt.fuel_mm3)
+                    sel = at[(at["output"] == o) & (at["case"] == case)]
                     vals += [float(v) for v in sel["t90_s"] if not np.isnan(v)]
             row[f"t90_limit_{o}_{case}_s"] = max(vals) if vals else np.nan
     return row
@@ -276,7 +277,7 @@ def empty_region_row(model: str, region: int, start: dict[str, float]) -> dict:
     """The weights.parquet row of a region without any grid point: the start values, NaN
     metrics, not tuned (same columns and types as result_row)."""
     row = {"model": model, "region": int(region), **start}
-    for o in OUTPUT_NAMES:
+    for o in OUTPUTS:
         for case in CASES:
             for key in (f"t90_{o}_{case}_s", f"overshoot_{o}_{case}_pct", f"sse_{o}_{case}_pct"):
                 row[key] = np.nan
