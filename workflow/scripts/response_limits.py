@@ -10,7 +10,7 @@ from airpath.engine.params import params_from_config
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
-from airpath.regions import representative_points
+from airpath.regions import RegionTable, representative_points
 from airpath.tuning.experiment import StepExperiment, desired_responses
 from airpath.tuning.limits import (
     LimitSettings,
