@@ -153,6 +153,25 @@ def test_unconstrained_first_move_equals_dense_analytic_solution(lpv, node):
     np.testing.assert_allclose(d.slack, 0.0, atol=1e-9)
 
 
+def test_exact_step_skips_the_solver_and_equals_its_solution(lpv):
+    """Where the LQR rollout is feasible the step returns it without calling OSQP (0
+    iterations), and that answer is the one OSQP reaches on the same QP from a cold start."""
+    s, f = lpv.speed_grid_rpm[1] + 50.0, lpv.fuel_grid_mm3[1] + 2.0
+    answers = {}
+    for mode in ("lqr", "none"):
+        mpc = RateBasedMPC(lpv, study_cfg(warm_start=mode), W)
+        loc, x0, u0 = start(mpc, lpv, s, f)
+        u, d = mpc.step(x0, x0 + np.array([0.02, -0.003]), u0 + np.array([0.5, -0.8]), s, f)
+        assert d.solved and not d.fallback and d.n_active_input_bounds == 0
+        answers[mode] = (u, mpc.last_solution["du"].copy(), d.iterations, mpc.lqr_exact)
+    u_x, du_x, it_x, n_exact = answers["lqr"]
+    u_o, du_o, it_o, _ = answers["none"]
+    assert it_x == 0 and n_exact == 1 and it_o > 1
+    scale = np.abs(du_x).max()
+    np.testing.assert_allclose(u_x, u_o, atol=2e-3 * scale)
+    np.testing.assert_allclose(du_x, du_o, atol=2e-3 * scale)
+
+
 def test_terminal_dare_cost_is_the_cost_to_go(lpv):
     """With P_inf from the study's DARE, the finite-horizon optimum equals the infinite-horizon
     one: J* = [dx0; e0]' P_inf [dx0; e0] and du_0 = -K [dx0; e0], for any N."""

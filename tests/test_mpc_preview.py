@@ -74,17 +74,18 @@ def short_run(mpc, plant, n=120, steps=((30, (0.08, -0.01)), (70, (0.9, -0.15)))
 
 # -- preview off: the controller as it was -------------------------------------------------------
 def test_preview_off_is_bit_identical_to_the_controller_before_preview(models):
-    """The digest of the moves of this run with the controller of commit 8799de0 (before
-    preview), on this machine: 70 unconstrained steps at OSQP's first check, then 50 with EGR
-    at its bound."""
+    """The digest of the moves of this run on this machine: 70 unconstrained steps answered by
+    the exact LQR rollout without OSQP, then 50 with EGR at its bound. (Against the controller
+    of commit 8799de0, before preview, whose first 70 steps stopped at OSQP's first check: the
+    moves agree within 2e-10 %.)"""
     lpv, plant = models
     mpc = RateBasedMPC(lpv, MPCConfig(), W)
     assert mpc.preview_steps == 0 and mpc.layout.n_preview == 0
     u, its, _ = short_run(mpc, plant)
-    assert its.tolist() == [1] * 70 + [15] * 50
-    assert u[-1, 1].hex() == "0x1.c5e81e9a90c96p+5"
+    assert its.tolist() == [0] * 70 + [15] * 50
+    assert u[-1, 1].hex() == "0x1.c5e81e9a90d05p+5"
     assert hashlib.sha256(np.ascontiguousarray(u).tobytes()).hexdigest() == \
-        "03289c6bb2b0acabe467aa458cccbdb4ec667fabbea0a2ad526a242de2d99b0a"
+        "2b85f4aff1fb2d80ecedae538aeeb085da865a4f6844efba60927b23b64f041f"
 
 
 def test_constant_preview_is_the_same_qp(models):
@@ -97,7 +98,7 @@ def test_constant_preview_is_the_same_qp(models):
         assert mpc.preview_steps == 50 and mpc.layout.n_preview == 48   # N - na
         u, its, _ = short_run(mpc, plant, steps=(), **kw)
         np.testing.assert_array_equal(u, ref)
-        assert set(its.tolist()) == {1}
+        assert set(its.tolist()) == {0}
     off = RateBasedMPC(lpv, MPCConfig(), W)
     on = RateBasedMPC(lpv, MPCConfig(preview_s=0.4), W)
     for m in (off, on):
@@ -182,7 +183,7 @@ def test_previewed_step_unconstrained_optimum_equals_the_dense_solution(models, 
 
 def test_the_previewed_lqr_start_is_the_optimum(models):
     """With the default (real-time) settings, the warm start of a previewed step is the QP's
-    optimum: flagged exact, and OSQP stops at its first check."""
+    optimum: flagged exact, and OSQP is not called (0 iterations)."""
     lpv, _ = models
     mpc = RateBasedMPC(lpv, MPCConfig(preview_s=1.0), W)
     loc = lpv.at(S, F)
@@ -190,7 +191,7 @@ def test_the_previewed_lqr_start_is_the_optimum(models):
     preview = np.tile(loc.x_ss, (51, 1))
     preview[20:] += STEP
     u, d = mpc.step(loc.x_ss, preview[0], loc.u_ss[:2], S, F, preview=preview)
-    assert d.solved and mpc.lqr_exact == 1 and d.iterations == 1
+    assert d.solved and mpc.lqr_exact == 1 and d.iterations == 0
     assert np.abs(u - loc.u_ss[:2]).max() > 0.01   # it moves 0.4 s before the step
 
 

@@ -44,11 +44,14 @@ class Sensors:
         p = p_im_bar + self.p_im_offset_bar
         if self.p_im_noise_std_bar > 0:
             p += self._rng.normal(0.0, self.p_im_noise_std_bar)
-        self._hist.append(x_egr)
         d = self.x_egr_delay_samples
-        x = self._hist[max(0, len(self._hist) - 1 - d)]
-        if len(self._hist) > d + 1:
-            self._hist.pop(0)
+        if d == 0:
+            x = x_egr
+        else:
+            self._hist.append(x_egr)
+            x = self._hist[max(0, len(self._hist) - 1 - d)]
+            if len(self._hist) > d + 1:
+                self._hist.pop(0)
         return np.array([p, x * (1.0 + self.x_egr_bias_fraction)])
 
 
@@ -99,13 +102,14 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
     active = np.zeros((n, 2), dtype=np.int64)
     status = np.empty(n, dtype=object)
     every = max(1, n // 20)
+    i_p, i_x, i_lam = OUT["p_im_pa"], OUT["x_egr"], OUT["lambda"]
     for k in range(n):
         if k > 0:
             plant.outputs(state, speed[k], fuel[k], y=y, signals=READ)
-            x_meas = sens.measure(y[OUT["p_im_pa"]] / 1e5, y[OUT["x_egr"]])
-        rec_true[k] = (y[OUT["p_im_pa"]] / 1e5, y[OUT["x_egr"]])
+            x_meas = sens.measure(y[i_p] / 1e5, y[i_x])
+        rec_true[k] = (y[i_p] / 1e5, y[i_x])
         rec_meas[k] = x_meas
-        rec_lambda[k] = y[OUT["lambda"]]
+        rec_lambda[k] = y[i_lam]
         t0 = time.perf_counter()
         if n_pv > 0:
             u, info = controller.step(x_meas, ref[k], ff[k], speed[k], fuel[k],

@@ -71,8 +71,9 @@ class RegionScheduledMPC:
         t_ff_ms = (time.perf_counter() - t0) * 1e3
         u, d = self.mpc.step(x_k, r_k, u_ff_k, speed_rpm, fuel_mm3,
                              weights=self._weights_at(speed_rpm, fuel_mm3), preview=preview)
+        a, b = abs(float(d.slack[0])), abs(float(d.slack[1]))   # np.max's NaN rule, no ufunc
         return u, StepInfo(solve_time_ms=d.solve_time_ms + t_ff_ms, iterations=int(d.iterations),
-                           status=str(d.status), slack=float(np.max(np.abs(d.slack))),
+                           status=str(d.status), slack=a if (a >= b or a != a) else b,
                            fallback=bool(d.fallback),
                            active_input_bounds=int(d.n_active_input_bounds),
                            active_state_bounds=int(d.n_active_state_bounds))

@@ -17,7 +17,7 @@ from airpath.errors import InputError
 # Tolerances apply to the internally scaled problem (qp.py: states and inputs scaled to their
 # bound ranges, model rows 300 times tighter, cost scaled per step). Each step starts OSQP at
 # the saturated LQR plan: when no bound is active this is the optimum with its exact duals and
-# OSQP stops at its first check, without polishing. Otherwise one polish on the guessed active
+# OSQP is not called (docs/mpc-exact-step.md). Otherwise one polish on the guessed active
 # set makes the first move exact, with one refinement step (OSQP's default three cost 0.03 ms
 # more on the benchmark's median and changed no move); alpha 1.6; the residual-only test (no
 # duality-gap test) every 5 iterations; adaptive rho every 50. OSQP's own Ruiz scaling is off:

@@ -82,8 +82,8 @@ class RateBasedMPC:
     is cfg.estimator (`estimator.py`). Call reset() before the first step.
 
     Counters since reset(): failures (fallback events), steps, refreshes (model, DARE and gain
-    recomputed), dare_failures, lqr_exact (steps whose unconstrained optimum was feasible and
-    started the solver); setups counts OSQP setups (always 1). cfg.dt_s must be the LPV
+    recomputed), dare_failures, lqr_exact (steps whose unconstrained optimum was feasible: their
+    answer, without a solver call); setups counts OSQP setups (always 1). cfg.dt_s must be the LPV
     model's sample time (the model is used as identified, not resampled).
 
     Reference preview (cfg.preview_s > 0, docs/mpc-preview.md): preview_steps = P future
@@ -147,7 +147,6 @@ class RateBasedMPC:
         self._solver = OSQPHotPath(self._prob)
         self.setups = 1   # OSQP setups done by this controller; stays 1 (values change in place)
         self._cost_scale = 1.0
-        self._exact = False
         self._su_lo = q.l_base[q.r_u:q.r_u + 2].copy()
         self._su_hi = q.u_base[q.r_u:q.r_u + 2].copy()
         self._plan_new = np.zeros((self.N, 2))
@@ -338,20 +337,6 @@ class RateBasedMPC:
         if x_k is not None:
             self._x_prev = x_k
 
-    def _exact_mode(self, exact: bool):
-        """Settings for a start at the exact optimum (the feasible LQR rollout, zero duals):
-        ADMM is at its fixed point, so the first residual check ends it and polishing (a
-        second factorisation, ~0.25 ms) has nothing to correct; otherwise the configured ones."""
-        if exact == self._exact:
-            return
-        s = self.cfg.osqp_settings
-        if exact:
-            self._prob.update_settings(polishing=False, check_termination=1)
-        else:
-            self._prob.update_settings(polishing=s["polishing"],
-                                       check_termination=s["check_termination"])
-        self._exact = exact
-
     # -- the control step ---------------------------------------------------------------------
     def step(self, x_k, r_k, u_ff_k, speed_rpm, fuel_mm3, weights: MPCWeights | None = None,
              preview=None):
@@ -453,26 +438,30 @@ class RateBasedMPC:
                 affine_into(*q.P_map, self._psi * c_new, self._Px)
                 self._solver.update_mat(self._Px, self._Ax)
             self._q[q.ie:] = self._lin_sx * self._cost_scale
-            self._solver.update_vec(self._q, self._l, self._u)
             mode = self.cfg.warm_start
-            if mode == "lqr":
-                self._exact_mode(exact)
-                self.lqr_exact += int(exact)
-                if exact:
-                    exact_duals(self._Px, q.P_indices, q.P_indptr, self._Ax, q.A_indices,
-                                q.A_indptr, self._z_ws, self._q, q.ix, q.iu,
-                                q.iv, q.ie, q.r_dyn, q.r_def, self._y_ws)
-                    self._solver.warm_start(self._z_ws, self._y_ws)
-                elif self._yd_prev is None:
-                    self._solver.warm_start(self._z_ws, self._zeros_m)
-                else:   # the bounds active last step are likely active now: keep their duals
-                    self._solver.warm_start(self._z_ws, self._yd_prev[q.shift_y]
-                                            * (self._cost_scale / self._c_solved))
-            elif mode == "shift" and self._z_prev is not None:
-                self._solver.warm_start(self._z_prev[q.shift_z], self._yd_prev[q.shift_y])
-            elif mode == "none":
-                self._solver.warm_start(self._zeros_n, self._zeros_m)
-            z, y, status_val, status, iters, osqp_s = self._solver.solve()
+            if mode == "lqr" and exact:
+                # The feasible LQR rollout is the QP's optimum and its duals follow by
+                # substitution: OSQP would stop at its first check on this very point
+                # (docs/mpc-exact-step.md), so it is not called.
+                self.lqr_exact += 1
+                exact_duals(self._Px, q.P_indices, q.P_indptr, self._Ax, q.A_indices,
+                            q.A_indptr, self._z_ws, self._q, q.ix, q.iu, q.iv, q.ie, q.r_dyn,
+                            q.r_def, self._y_ws)
+                z, y = self._z_ws.copy(), self._y_ws.copy()
+                status_val, status, iters, osqp_s = _SOLVED, "solved", 0, 0.0
+            else:
+                self._solver.update_vec(self._q, self._l, self._u)
+                if mode == "lqr":
+                    if self._yd_prev is None:
+                        self._solver.warm_start(self._z_ws, self._zeros_m)
+                    else:   # the bounds active last step are likely active now: their duals
+                        self._solver.warm_start(self._z_ws, self._yd_prev[q.shift_y]
+                                                * (self._cost_scale / self._c_solved))
+                elif mode == "shift" and self._z_prev is not None:
+                    self._solver.warm_start(self._z_prev[q.shift_z], self._yd_prev[q.shift_y])
+                elif mode == "none":
+                    self._solver.warm_start(self._zeros_n, self._zeros_m)
+                z, y, status_val, status, iters, osqp_s = self._solver.solve()
         except (ValueError, RuntimeError, osqp.OSQPException) as exc:
             # e.g. a KKT matrix OSQP cannot factorise: the engine still gets a safe input.
             return self._fallback(t0, u_bar, f"solver error: {exc}", -1, 0, refreshed, x_k,

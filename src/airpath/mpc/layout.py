@@ -22,6 +22,7 @@ controller assembles them with the same affine maps as the QP's values.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -68,49 +69,49 @@ class RateLayout:
         return cls(structure, bool(use_fuel), tuple(regs), tuple(cols), int(n_preview))
 
     # -- sizes ----------------------------------------------------------------------------
-    @property
+    @cached_property
     def na(self) -> int:
         return self.structure.na
 
-    @property
+    @cached_property
     def p(self) -> int:
         return len(self.regressors)
 
-    @property
+    @cached_property
     def L(self) -> tuple[int, int]:
         return tuple(max([lag for q, lag in self.regressors if q == c], default=0)
                      for c in range(NU))
 
-    @property
+    @cached_property
     def L_f(self) -> int:
         return max([lag for q, lag in self.regressors if q == 2], default=-1)
 
-    @property
+    @cached_property
     def n_theta(self) -> int:
         return 4 * self.na + NX * self.p
 
-    @property
+    @cached_property
     def i_du(self) -> tuple[int, int]:
         """First register (du_{q, j-1}) of each controlled input in xi."""
         return (NX * self.na, NX * self.na + self.L[0])
 
-    @property
+    @cached_property
     def i_df(self) -> int:
         return NX * self.na + sum(self.L)
 
-    @property
+    @cached_property
     def i_e(self) -> int:
         return self.i_df + self.L_f + 1
 
-    @property
+    @cached_property
     def n_xi(self) -> int:
         return self.i_e + NX
 
-    @property
+    @cached_property
     def n_w(self) -> int:
         return self.i_dr + NX * self.n_preview
 
-    @property
+    @cached_property
     def i_dr(self) -> int:
         """First entry of the previewed reference's increments in w (the end of w without)."""
         return 6 + NX * self.na + sum(self.L) + self.L_f + 1
