@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from airpath.report import findings as fd
-from airpath.report.html import build_report, run_times, write_text_atomic
+from airpath.report.html import build_report, write_text_atomic
 
 PNG = b"\x89PNG\r\n\x1a\n" + b"not really an image"
 
@@ -244,40 +244,6 @@ def test_atomic_write(tmp_path):
     write_text_atomic("<html>é</html>", out)
     assert out.read_text(encoding="utf-8") == "<html>é</html>"
     assert [p.name for p in out.parent.iterdir()] == ["report.html"]
-
-
-# ---------------------------------------------------------------------------------------------
-# run times
-# ---------------------------------------------------------------------------------------------
-
-
-def test_run_times_sum_per_stage(tmp_path):
-    root = tmp_path / "benchmarks"
-    header = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
-
-    def bench(rel, wall_s, cpu_s):
-        p = root / rel
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(header + f"{wall_s}\t0:00:01\t1\t1\t1\t1\t0\t0\t99\t{cpu_s}\n")
-        return p
-
-    files = [bench("tuning/A_1.tsv", 12.5, 12.0), bench("tuning/A_2.tsv", 7.5, 7.0),
-             bench("closed_loop/whtc/mpc_A.tsv", 8.9, 8.8),
-             bench("closed_loop/tip_in_out.tsv", 1.1, 1.0), bench("solo.tsv", 2.0, 1.5)]
-    bench("tuning/left_from_an_earlier_config.tsv", 100.0, 100.0)   # not declared: not counted
-    t = run_times(files, root).set_index("stage")
-    assert list(t.index) == ["closed_loop", "solo", "tuning", "total"]
-    assert t.loc["tuning", "wall_s"] == pytest.approx(20.0)
-    assert t.loc["tuning", "cpu_s"] == pytest.approx(19.0)
-    assert t.loc["tuning", "jobs"] == 2
-    assert t.loc["closed_loop", "wall_s"] == pytest.approx(10.0)
-    assert t.loc["total", "wall_s"] == pytest.approx(32.0)
-    assert t.loc["total", "jobs"] == 5
-
-
-def test_run_times_without_benchmarks(tmp_path):
-    t = run_times([], tmp_path)
-    assert list(t.stage) == ["total"] and t.wall_s.iloc[0] == 0.0
 
 
 def test_ecu_note_scales_the_measured_step_times():

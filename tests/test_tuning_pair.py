@@ -83,7 +83,7 @@ def empty_run(family, **kw):
                      tuning_cfg=tuning, numerics={"dt_control_s": 0.02, "substeps": 4},
                      mpc={**BOUNDS, "x_min": [0.5, 0.0], "x_max": [4.0, 0.6],
                           "structure": "first_order"},
-                     evaluation_window_s=None, **kw)
+                     **kw)
 
 
 def test_a_region_without_nodes_keeps_the_start_values_uncertified():

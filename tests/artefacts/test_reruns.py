@@ -251,6 +251,24 @@ def test_weight_change_reruns_tuning_closed_loop_tables_report_only(study, dry_r
         f"a weight change reruns the feed-forward-only closed loop:\n{plan.describe()}")
 
 
+CALIBRATION = {"tuning_cycle_limit", "tune_pair", "tuning_weights", "tune_pi", "pi_gains",
+               "response_limits", "response_limits_tip", "tuning_example"}
+
+
+def test_evaluation_window_move_reruns_no_calibration(study, dry_run, baseline, everything):
+    """Moving closed_loop.window_s (still disjoint from tuning.cycle.segment_s, which
+    check_config verifies up front) reruns the closed loops but no calibration job."""
+    a, b = lookup(study.config, "closed_loop.window_s")
+    lo, hi = lookup(study.config, "tuning.cycle.segment_s")
+    new = [a + 10, b + 10]
+    assert new[1] <= lo or new[0] >= hi, "the moved window overlaps the tuning segment"
+    plan = dry_run(nested("closed_loop.window_s", new), NO_CODE_TRIGGER)
+    assert plan.jobs and "closed_loop" in plan.rules, plan.describe()
+    assert not plan.rules & CALIBRATION, (
+        f"closed_loop.window_s {[a, b]} -> {new} reruns calibration jobs "
+        f"{sorted(plan.rules & CALIBRATION)}:\n{plan.describe()}")
+
+
 def test_engine_parameter_change_reruns_everything(study, dry_run, baseline, everything):
     key = "engine.thermal.C_e_J_per_K"
     old = lookup(study.config, key)

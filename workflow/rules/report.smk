@@ -70,6 +70,7 @@ rule report:
         cycles=canonical(CYCLES),
         results=lambda wc, output: os.path.dirname(output[0]),  # the results folder
         benchmarks=lambda wc, output: os.path.join(os.path.dirname(output[0]), "benchmarks"),
+        job_records=".snakemake/metadata",   # the workflow's job records: the critical path
     log:
         res("logs/report/report.log"),
     benchmark:

@@ -57,7 +57,6 @@ rule tune_pair:
         res("tuning/pairs/{model}_{region}.parquet"),
     params:
         family=lambda wc: f"mpc_{wc.model}",
-        evaluation_window_s=canonical(config["closed_loop"]["window_s"]),
         **plant_params(),
         mpc=mpc_params(),
         tuning=tuning_params("mpc"),
@@ -102,7 +101,6 @@ rule tune_pi:
         res("tuning/pi/{region}.parquet"),
     params:
         family="pi",
-        evaluation_window_s=canonical(config["closed_loop"]["window_s"]),
         **plant_params(),
         mpc=canonical({k: config["mpc"][k] for k in ("u_min", "u_max", "x_min", "x_max")}),
         tuning=tuning_params("pi"),

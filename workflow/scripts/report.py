@@ -13,7 +13,8 @@ def main(log, smk):
         closed_loop={c: inp[f"closed_loop_{c}"] for c in smk.params.cycles},
         tables=list(inp.tables), figures=list(inp.figures), benchmarks=list(inp.benchmarks),
         benchmarks_dir=smk.params.benchmarks, results_dir=smk.params.results, config=config,
-        period_ms=1000.0 * float(config["numerics"]["dt_control_s"]))
+        period_ms=1000.0 * float(config["numerics"]["dt_control_s"]),
+        job_records=smk.params.job_records)
     for f in findings:
         log.info("[%s] %s: %s | study %s | this run %s | %s", f.id, f.verdict, f.claim, f.study,
                  f.this_run, f.note)

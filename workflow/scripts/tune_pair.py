@@ -27,7 +27,6 @@ def main(log, smk):
         regions=RegionTable.from_regions(read_parquet(smk.input.regions)),
         cycle=read_parquet(smk.input.cycle), limits=optional(smk.input, "limits"),
         tuning_cfg=smk.params.tuning, numerics=smk.params.numerics, mpc=smk.params.mpc,
-        evaluation_window_s=smk.params.evaluation_window_s,
         lpv_table=read_parquet(lpv_path) if lpv_path else None, lpv_source=str(lpv_path),
         cycle_limit=optional(smk.input, "cycle_limit"), log=log)
     write_parquet(pd.DataFrame([row]), smk.output[0])

@@ -36,7 +36,7 @@ from airpath.mpc.kernels import (
     stage_state_bounds,
 )
 from airpath.mpc.layout import RateLayout
-from airpath.mpc.qp import SparseQPStructure, default_scaling
+from airpath.mpc.qp import default_scaling, qp_structure
 from airpath.mpc.solver import OSQPHotPath
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
@@ -111,8 +111,8 @@ class RateBasedMPC:
         self._mu = np.asarray(cfg.slack_weight, dtype=float)
         self.scaling = sc = default_scaling(cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max)
         self._lin_sx = cfg.slack_linear_weight * sc.sx
-        self.qp = q = SparseQPStructure(lay, self.N, cfg.x_min, cfg.x_max, cfg.u_min,
-                                        cfg.u_max, sc, cfg.prestabilise)
+        self.qp = q = qp_structure(lay, self.N, cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max,
+                                   cfg.prestabilise)
         self._u_min = np.asarray(cfg.u_min, float)
         self._u_max = np.asarray(cfg.u_max, float)
         self._auth = None if cfg.authority_pct is None else np.asarray(cfg.authority_pct, float)

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -322,3 +323,21 @@ class SparseQPStructure:
 def _shift_block(start: int, width: int, N: int) -> np.ndarray:
     stages = np.minimum(np.arange(N) + 1, N - 1)
     return (start + width * stages[:, None] + np.arange(width)[None, :]).ravel()
+
+
+@lru_cache(maxsize=32)
+def _structure(layout: RateLayout, N: int, x_min: tuple, x_max: tuple, u_min: tuple,
+               u_max: tuple, prestabilise: bool) -> SparseQPStructure:
+    return SparseQPStructure(layout, N, x_min, x_max, u_min, u_max,
+                             default_scaling(x_min, x_max, u_min, u_max), prestabilise)
+
+
+def qp_structure(layout: RateLayout, N: int, x_min, x_max, u_min, u_max,
+                 prestabilise: bool = False) -> SparseQPStructure:
+    """The SparseQPStructure of a layout, horizon and bounds (default scaling), built once per
+    distinct set and shared: a calibration builds hundreds of controllers of one structure
+    (18 ms each to build). Shared read-only: the controllers copy what they write."""
+    return _structure(layout, int(N), *(tuple(float(v) for v in b)
+                                        for b in (x_min, x_max, u_min, u_max)),
+                      bool(prestabilise))
+

@@ -33,6 +33,13 @@ from airpath.report.findings import STEP_COLUMNS, Finding, study_findings
 from airpath.report.limits import TRAVEL_FACTOR, halfway_thresholds, limit_comparison
 from airpath.report.plant_note import plant_section
 from airpath.report.study_tables import REFERENCE, study_layout, study_tables
+from airpath.report.study_time import (
+    critical_path,
+    read_jobs,
+    read_records,
+    stage_times,
+    summary_lines,
+)
 from airpath.report.summary import (
     cycle_summary,
     finding_counts,
@@ -128,27 +135,6 @@ font-size:.8em}.caption{font-weight:600;margin-bottom:.2em}.small{font-size:.85e
 # ---------------------------------------------------------------------------------------------
 # inputs: run times, versions, captions, collections
 # ---------------------------------------------------------------------------------------------
-
-
-def run_times(benchmarks: Iterable[str | os.PathLike], root: str | os.PathLike) -> pd.DataFrame:
-    """Run times per stage from Snakemake's benchmark files (one per job, tab-separated, columns
-    ``s`` wall time and ``cpu_time`` [s]); the stage is the first folder under ``root`` (a file
-    directly in it is its own stage). Columns: stage, jobs, wall_s, cpu_s (sums over the stage's
-    jobs); a last row 'total'."""
-    root = Path(root)
-    rows: dict[str, dict] = {}
-    for path in sorted(Path(p) for p in benchmarks):
-        rel = path.relative_to(root)
-        stage = rel.parts[0] if len(rel.parts) > 1 else rel.stem
-        row = rows.setdefault(stage, {"stage": stage, "jobs": 0, "wall_s": 0.0, "cpu_s": 0.0})
-        bench = pd.read_csv(path, sep="\t")
-        row["jobs"] += 1
-        row["wall_s"] += float(bench["s"].sum())
-        row["cpu_s"] += float(pd.to_numeric(bench["cpu_time"], errors="coerce").fillna(0).sum())
-    table = pd.DataFrame(list(rows.values()), columns=["stage", "jobs", "wall_s", "cpu_s"])
-    total = {"stage": "total", "jobs": int(table.jobs.sum()), "wall_s": float(table.wall_s.sum()),
-             "cpu_s": float(table.cpu_s.sum())}
-    return pd.concat([table, pd.DataFrame([total])], ignore_index=True)
 
 
 def package_versions(names: Sequence[str] = PACKAGES) -> dict[str, str]:
@@ -576,6 +562,7 @@ def key_figures(figures: Mapping[str, Path], cycles: Sequence[str]) -> list[str]
 def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame],
                   figures: Mapping[str, Path], config: Mapping, versions: Mapping[str, str],
                   run_times: pd.DataFrame, results_dir: str = "results",
+                  run_time_notes: Sequence[str] = (),
                   title: str = "airpath study report") -> str:
     """The report as one HTML string: the summary first (summary_section), the figures that
     answer the question, the study's Tables I-III, the findings, the limits, the deviations,
@@ -637,7 +624,10 @@ def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame
         "<h2 id=run-times>Run times</h2>",
         "<p class=small>Sums of the wall and CPU times of each stage's jobs, from Snakemake's "
         "benchmark files (benchmarks/&lt;stage&gt;/). Jobs run in parallel, so the wall time of "
-        "the run is shorter than the total.</p>",
+        "the run is shorter than the total; critical_path_s is the stage's share of the chain "
+        "of dependent jobs with the largest summed wall time (<code>python -m "
+        "airpath.report.study_time</code> prints the same).</p>",
+        "".join(f"<p>{_esc(line)}</p>" for line in run_time_notes),
         html_table(run_times),
         "</body></html>",
     ]
@@ -650,13 +640,15 @@ def build_report(*, step_comparison: str | os.PathLike | None,
                  tip_in_out: str | os.PathLike | None, tables: Iterable[str | os.PathLike],
                  figures: Iterable[str | os.PathLike], benchmarks: Iterable[str | os.PathLike],
                  benchmarks_dir: str | os.PathLike, results_dir: str | os.PathLike,
-                 config: Mapping, period_ms: float) -> tuple[str, list[Finding]]:
+                 config: Mapping, period_ms: float,
+                 job_records: str | os.PathLike | None = None) -> tuple[str, list[Finding]]:
     """Read the artefacts, compute the findings and render the report.
 
     ``validation`` / ``closed_loop``: {cycle: path of model_validation_<cycle>.csv /
     closed_loop_<cycle>.csv} (missing files give "not tested"); the tables and figures sections
     show the declared CSV ``tables`` and PNG ``figures``; run times come from the jobs'
-    ``benchmarks`` files below ``benchmarks_dir``. Returns (html, findings).
+    ``benchmarks`` files below ``benchmarks_dir``, the critical path from the workflow's
+    ``job_records`` folder (airpath.report.study_time; None: none). Returns (html, findings).
     """
     step = None
     if step_comparison is not None and Path(step_comparison).exists():
@@ -664,8 +656,12 @@ def build_report(*, step_comparison: str | os.PathLike | None,
     findings = study_findings(step, cycle_tables(validation), read_optional_csv(tip_in_out),
                               cycle_tables(closed_loop), period_ms=period_ms)
     table_frames = {stem: pd.read_csv(p) for stem, p in by_stem(tables).items()}
+    jobs = read_jobs(list(benchmarks), benchmarks_dir,
+                     read_records(job_records) if job_records else None)
+    path = critical_path(jobs)
     text = render_report(findings, table_frames, by_stem(figures), config, package_versions(),
-                         run_times(benchmarks, benchmarks_dir), results_dir=str(results_dir))
+                         stage_times(jobs, path), results_dir=str(results_dir),
+                         run_time_notes=summary_lines(jobs, path))
     return text, findings
 
 

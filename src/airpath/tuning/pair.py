@@ -151,7 +151,7 @@ def certificate_columns(candidates: RegionCandidates, values: dict[str, float], 
 
 def tune_pair(family: str, region: int, *, params: EngineParams, maps: OperatingMaps,
               regions: RegionTable, cycle: pd.DataFrame, limits: pd.DataFrame,
-              tuning_cfg: dict, numerics: dict, mpc: dict, evaluation_window_s: float,
+              tuning_cfg: dict, numerics: dict, mpc: dict,
               lpv_table: pd.DataFrame | None = None, lpv_source: str = "LPV table",
               cycle_limit: pd.DataFrame | None = None,
               log: logging.Logger | None = None) -> dict:
@@ -200,7 +200,9 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
     log.info("certificate at %d grid points (margin %.6f)", len(lins),
              stability_margin(slowest_mode_s, dt))
 
-    cycle_cfg = CycleObjectiveConfig.from_config(tun["cycle"], evaluation_window_s)
+    # disjoint from the closed loop's evaluation window: checked in check_config, so that
+    # moving that window reruns no calibration
+    cycle_cfg = CycleObjectiveConfig.from_config(tun["cycle"])
     region_of_sample = region_at(cycle["speed_rpm"].to_numpy(float),
                                  cycle["fuel_mm3"].to_numpy(float), regions)
     windows = prepare_cycle_windows(params, cycle, region_of_sample, region, cycle_cfg, dt,

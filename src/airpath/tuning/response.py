@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import optimize, signal
+from scipy import optimize
 
 from airpath.errors import InputError
 from airpath.metrics import check_time_vector, step_metrics
@@ -114,6 +114,8 @@ class DesiredResponse:
         self.zeta = damping_from_overshoot(overshoot_pct)
         self.omega_n_rad_s = 1.0 / (self.zeta * tau)
         wn = self.omega_n_rad_s
+        from scipy import signal  # 0.5 s to import (scipy.stats): only where G(z) is built
+
         num_d, den_d, _ = signal.cont2discrete(
             ([wn**2], [1.0, 2.0 * self.zeta * wn, wn**2]), dt, method="zoh"
         )
@@ -151,6 +153,8 @@ class DesiredResponse:
         if r.ndim != 1 or r.size == 0:
             raise InputError("desired response", "target", "a non-empty 1-D array", r.shape)
         y0 = float(r[0]) if y_init is None else float(y_init)
+        from scipy import signal
+
         zi = signal.lfilter_zi(self.num, self.den) * y0
         y, _ = signal.lfilter(self.num, self.den, r, zi=zi)
         return y

@@ -36,7 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import optimize
-from scipy.stats import qmc
 
 from airpath.errors import InputError
 from airpath.tuning.objective import (
@@ -268,6 +267,8 @@ def _run(search: _Search, method: str, x0: np.ndarray, seed: int, n_initial: int
             init="sobol", popsize=popsize, maxiter=10 * search.budget, x0=x0, tol=0.0, atol=0.0)
         return "differential evolution ended"
     if n_initial > 0:
+        from scipy.stats import qmc  # 0.37 s to import: only for a Sobol start
+
         sob = qmc.Sobol(d=d, scramble=True, seed=seed)
         # random_base2 keeps Sobol's balance; only the first n_initial are used.
         pts = sob.random_base2(max(0, math.ceil(math.log2(n_initial))))[:n_initial]
