@@ -163,7 +163,8 @@ def summary_lines(jobs: list[Job], path: list[Job]) -> list[str]:
     span = run_span_s(jobs)
     lines = [f"{len(jobs)} jobs, {cpu:.0f} s of CPU; first start to last end "
              + (f"{span:.0f} s ({span / 60:.1f} min)" if math.isfinite(span) else "unknown")
-             + " (one run from an empty results folder: the study's wall time)."]
+             + " (the study's wall time when one run made every job; after partial reruns, "
+             "the span of the runs)."]
     if path:
         t = sum(j.wall_s for j in path)
         lines.append(f"Critical path {t:.0f} s: " + " -> ".join(
