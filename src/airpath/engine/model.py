@@ -427,17 +427,21 @@ def rk4_substeps(
     k4,
     xt,
     y,
+    y0,
 ):
     """Advance one engine by n_sub RK4 steps of h seconds. buf (2, L) ring of commands;
-    returns the new ring position."""
+    returns the new ring position. y0 (NY,) gets the outputs at the start (the first stage's:
+    the delayed commands enter only the actuators' derivatives, not the outputs)."""
     ring = buf.shape[1]
-    for _ in range(n_sub):
+    for j in range(n_sub):
         buf[0, pos % ring] = u_egr
         buf[1, pos % ring] = u_vgt
         ue = buf[0, (pos - d_egr) % ring]
         uv = buf[1, (pos - d_vgt) % ring]
         pos += 1
         rhs(x, n_e, u_delta, ue, uv, p, transient, k1, y)
+        if j == 0:
+            y0[:] = y
         for i in range(NX):
             xt[i] = x[i] + 0.5 * h * k1[i]
         rhs(xt, n_e, u_delta, ue, uv, p, transient, k2, y)
@@ -462,10 +466,7 @@ def series_one(
     k4 = np.empty(NX)
     xt = np.empty(NX)
     y = np.empty(NY)
-    dx = np.empty(NX)
     for k in range(speed.size):
-        rhs(x, speed[k], fuel_mg[k], u_egr[k], u_vgt[k], p, transient, dx, y)
-        out[k, :] = y
         pos = rk4_substeps(
             x,
             buf,
@@ -486,6 +487,7 @@ def series_one(
             k4,
             xt,
             y,
+            out[k],
         )
     return pos
 
@@ -540,6 +542,7 @@ def step_one(x, buf, pos, n_sub, h, n_e, u_delta, u_egr, u_vgt, p, transient, d_
         k3,
         k4,
         xt,
+        y,
         y,
     )
     return pos
