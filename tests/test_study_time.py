@@ -91,3 +91,18 @@ def test_command_prints_the_stages_and_fails_without_benchmarks(tmp_path, capsys
     assert main([str(tmp_path / "results"), "--metadata", str(tmp_path / "missing")]) == 0
     out = capsys.readouterr().out
     assert "plant" in out and "no job records" in out
+
+
+def test_relative_record_paths_are_the_working_folders(tmp_path, monkeypatch):
+    """Records name paths relative to the folder holding .snakemake; the benchmarks may be
+    given by absolute path, and from another current folder."""
+    root = tmp_path / "results" / "benchmarks"
+    files = [bench(root, "plant/a.tsv", 4.0, 4.0), bench(root, "ident/b.tsv", 2.0, 2.0)]
+    meta = tmp_path / ".snakemake" / "metadata"
+    record(meta, "results/plant/a.parquet", "a", [], "results/logs/plant/a.log", 0.0, 4.0)
+    record(meta, "results/ident/b.parquet", "b", ["results/plant/a.parquet"],
+           "results/logs/ident/b.log", 4.0, 6.0)
+    monkeypatch.chdir(tmp_path.parent)
+    jobs = read_jobs(files, root, read_records(meta))
+    assert [j.rule for j in jobs] == ["b", "a"]   # sorted by benchmark path
+    assert [j.name for j in critical_path(jobs)] == ["plant/a", "ident/b"]

@@ -42,17 +42,21 @@ class Job:
     outputs: set[str] = field(default_factory=set)
 
 
-def _norm(path: str) -> str:
-    return os.path.normpath(path)
+def _norm(path: str | os.PathLike, base: str | os.PathLike = ".") -> str:
+    """An absolute normalised path (a relative one taken from ``base``)."""
+    return os.path.normpath(os.path.join(os.path.abspath(base), path))
 
 
 def read_records(metadata_dir: str | os.PathLike) -> dict[str, dict]:
-    """{log file: record} of the job records below ``metadata_dir`` (outputs merged per job);
-    {} when the folder does not exist. A record that is not JSON is skipped."""
+    """{log file: record} of the job records below ``metadata_dir`` (outputs merged per job;
+    relative paths are the workflow's working folder's, the folder holding ``.snakemake``:
+    every path is made absolute); {} when the folder does not exist. A record that is not JSON
+    is skipped."""
     out: dict[str, dict] = {}
     d = Path(metadata_dir)
     if not d.is_dir():
         return out
+    workdir = d.resolve().parent.parent
     for f in d.rglob("*"):
         if not f.is_file():
             continue
@@ -64,11 +68,11 @@ def read_records(metadata_dir: str | os.PathLike) -> dict[str, dict]:
         except (ValueError, UnicodeDecodeError, OSError):
             continue
         for log in rec.get("log") or ():
-            job = out.setdefault(_norm(log), {"rule": rec.get("rule", ""), "outputs": set(),
-                                              "inputs": set(), "start": math.inf,
-                                              "end": -math.inf})
-            job["outputs"].add(_norm(output))
-            job["inputs"].update(_norm(p) for p in rec.get("input") or ())
+            job = out.setdefault(_norm(log, workdir), {
+                "rule": rec.get("rule", ""), "outputs": set(), "inputs": set(),
+                "start": math.inf, "end": -math.inf})
+            job["outputs"].add(_norm(output, workdir))
+            job["inputs"].update(_norm(p, workdir) for p in rec.get("input") or ())
             if rec.get("starttime") is not None:
                 job["start"] = min(job["start"], float(rec["starttime"]))
             if rec.get("endtime") is not None:
