@@ -87,9 +87,10 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
     state = (plant.start(speed[0], fuel[0], ff[0, 0], ff[0, 1]) if x0 is None
              else plant.new_state(x0))
     y = np.empty(len(OUT))
+    i_p, i_x, i_lam = OUT["p_im_pa"], OUT["x_egr"], OUT["lambda"]
     plant.outputs(state, speed[0], fuel[0], y=y, signals=READ)
     sens = sensors or Sensors()
-    x_meas = sens.measure(y[OUT["p_im_pa"]] / 1e5, y[OUT["x_egr"]])
+    x_meas = sens.measure(y[i_p] / 1e5, y[i_x])
     controller.reset(x_meas, ff[0].copy(), ff[0].copy())
     rec_true = np.empty((n, 2))
     rec_meas = np.empty((n, 2))
@@ -102,7 +103,6 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
     active = np.zeros((n, 2), dtype=np.int64)
     status = np.empty(n, dtype=object)
     every = max(1, n // 20)
-    i_p, i_x, i_lam = OUT["p_im_pa"], OUT["x_egr"], OUT["lambda"]
     for k in range(n):
         if k > 0:
             plant.outputs(state, speed[k], fuel[k], y=y, signals=READ)

@@ -32,9 +32,9 @@ VGT_OPEN_MIN_PCT = 20.0
 
 
 def vgt_closed_to_open_pct(u_vgt_closed_pct):
-    if isinstance(u_vgt_closed_pct, float):   # the closed loop's scalar, without an array
-        return 100.0 - u_vgt_closed_pct * (100.0 - VGT_OPEN_MIN_PCT) / 100.0
-    c = np.asarray(u_vgt_closed_pct, dtype=float)
+    # the closed loop's scalar stays a scalar: no array per step
+    c = (u_vgt_closed_pct if isinstance(u_vgt_closed_pct, float)
+         else np.asarray(u_vgt_closed_pct, dtype=float))
     return 100.0 - c * (100.0 - VGT_OPEN_MIN_PCT) / 100.0
 
 

@@ -36,7 +36,7 @@ from airpath.mpc.kernels import (
     stage_state_bounds,
 )
 from airpath.mpc.layout import RateLayout
-from airpath.mpc.qp import default_scaling, qp_structure
+from airpath.mpc.qp import qp_structure
 from airpath.mpc.solver import OSQPHotPath
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
@@ -109,10 +109,10 @@ class RateBasedMPC:
         self._xi_maps = tuple(a for m in lay.xi_maps() for a in m)
         self._set_weights(weights)
         self._mu = np.asarray(cfg.slack_weight, dtype=float)
-        self.scaling = sc = default_scaling(cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max)
-        self._lin_sx = cfg.slack_linear_weight * sc.sx
         self.qp = q = qp_structure(lay, self.N, cfg.x_min, cfg.x_max, cfg.u_min, cfg.u_max,
                                    cfg.prestabilise)
+        self.scaling = sc = q.scaling
+        self._lin_sx = cfg.slack_linear_weight * sc.sx
         self._u_min = np.asarray(cfg.u_min, float)
         self._u_max = np.asarray(cfg.u_max, float)
         self._auth = None if cfg.authority_pct is None else np.asarray(cfg.authority_pct, float)

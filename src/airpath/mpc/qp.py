@@ -340,4 +340,3 @@ def qp_structure(layout: RateLayout, N: int, x_min, x_max, u_min, u_max,
     return _structure(layout, int(N), *(tuple(float(v) for v in b)
                                         for b in (x_min, x_max, u_min, u_max)),
                       bool(prestabilise))
-
