@@ -13,7 +13,13 @@ from airpath.mpc import MPCConfig
 from airpath.mpc.synthetic import synthetic_lpv
 from airpath.regions import RegionTable
 from airpath.tuning.experiment import mpc_weights
-from airpath.tuning.pair import RegionCandidates, single_region_table, tune_pair
+from airpath.tuning.families import FAMILIES, MPCFamily, PIFamily, tuned_family
+from airpath.tuning.pair import (
+    RegionCandidates,
+    certificate_columns,
+    single_region_table,
+    tune_pair,
+)
 
 SPEEDS, FUELS = np.array([1000.0, 2000.0, 3000.0]), np.array([10.0, 50.0, 90.0])
 # Three regions on the grid: a step that leaves region 2 must keep the candidate's values.
@@ -102,3 +108,49 @@ def test_a_region_without_nodes_keeps_the_start_values_uncertified():
     assert "q_p_im" not in pi
     with pytest.raises(InputError):
         empty_run("mpc_A")   # an MPC needs its LPV table
+
+
+CERTIFICATE = ["closed_loop_spectral_radius_max", "stability_margin", "certified",
+               "certificate_excluded"]
+
+
+def test_the_families_give_their_certificate_columns_in_order():
+    lpv = synthetic_lpv(3, 3, seed=3)
+    mpc = RegionCandidates("mpc_B", 2, TABLE, TUNING, BOUNDS, 0.02, lpv, MPCConfig())
+    pi = RegionCandidates("pi", 2, TABLE, {}, BOUNDS, 0.02)
+    assert isinstance(mpc.family, MPCFamily) and isinstance(pi.family, PIFamily)
+    # the order is the Parquet file's column order: the MPC's weights first
+    cols = certificate_columns(mpc, VALUES, (), [(1000.0, 10.0)], 50.0)
+    assert list(cols) == ["q_p_im", "q_x_egr", *CERTIFICATE]
+    w = mpc_weights(VALUES, 10.0, 0.1)
+    assert (cols["q_p_im"], cols["q_x_egr"]) == (w.q_p_im, w.q_x_egr)
+    assert cols["certificate_excluded"] == "1000/10" and cols["certified"] is False
+    assert list(certificate_columns(pi, GAINS, (), (), 50.0)) == CERTIFICATE
+
+
+def test_the_family_of_each_tuned_controller():
+    assert tuple(FAMILIES) == ("mpc_A", "mpc_B", "mpc_C", "pi")
+    tuning = {**TUNING,
+              "search": {"start_log10": {"r_egr": 1.0}, "bounds_log10": {"r_egr": [0, 2]}},
+              "pi": {"start_log10": {"kp_vgt": 1.0}, "bounds_log10": {}}}
+    for name in ("mpc_A", "mpc_B", "mpc_C"):
+        fam = tuned_family(name, tuning)
+        assert (fam.name, fam.model) == (name, name[-1])
+        assert fam.search_space(tuning) == ({"r_egr": 1.0}, {"r_egr": [0, 2]})
+    pi = tuned_family("pi", {})   # reads no MPC scale
+    assert (pi.name, pi.model) == ("pi", "pi")
+    assert pi.search_space(tuning) == ({"kp_vgt": 1.0}, {})
+    assert pi.design_model(BOUNDS, None, "none") == (None, None)
+    with pytest.raises(InputError):
+        tuned_family("mpc_A", tuning).design_model(BOUNDS, None, "none")   # needs its table
+    with pytest.raises(InputError):
+        tuned_family("mpc_C_fuel_off", tuning)   # runs the cycles only, never tuned
+
+
+def test_the_design_gains_are_the_model_s_and_the_pairing():
+    lpv = synthetic_lpv(3, 3, seed=3)
+    np.testing.assert_array_equal(tuned_family("mpc_A", TUNING).design_gain(lpv)(1500.0, 40.0),
+                                  lpv.at(1500.0, 40.0).dc_gain())
+    # the PI: EGR on x_egr, VGT on p_im, at any operating point
+    np.testing.assert_array_equal(tuned_family("pi", {}).design_gain(None)(1500.0, 40.0),
+                                  [[0.0, 1.0], [1.0, 0.0]])

@@ -21,6 +21,7 @@ from airpath.control.base import Controller
 from airpath.engine.model import OUT
 from airpath.engine.params import EngineParams
 from airpath.engine.plant import make_plant
+from airpath.units import PA_PER_BAR
 
 
 @dataclass
@@ -90,7 +91,7 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
     i_p, i_x, i_lam = OUT["p_im_pa"], OUT["x_egr"], OUT["lambda"]
     plant.outputs(state, speed[0], fuel[0], y=y, signals=READ)
     sens = sensors or Sensors()
-    x_meas = sens.measure(y[i_p] / 1e5, y[i_x])
+    x_meas = sens.measure(y[i_p] / PA_PER_BAR, y[i_x])
     controller.reset(x_meas, ff[0].copy(), ff[0].copy())
     rec_true = np.empty((n, 2))
     rec_meas = np.empty((n, 2))
@@ -106,8 +107,8 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
     for k in range(n):
         if k > 0:
             plant.outputs(state, speed[k], fuel[k], y=y, signals=READ)
-            x_meas = sens.measure(y[i_p] / 1e5, y[i_x])
-        rec_true[k] = (y[i_p] / 1e5, y[i_x])
+            x_meas = sens.measure(y[i_p] / PA_PER_BAR, y[i_x])
+        rec_true[k] = (y[i_p] / PA_PER_BAR, y[i_x])
         rec_meas[k] = x_meas
         rec_lambda[k] = y[i_lam]
         t0 = time.perf_counter()

@@ -23,9 +23,9 @@ def main(log, smk):
                              tip["fuel_high_mm3"], tip["t_before_s"], tip["t_after_s"], dt)
     tables = {"regions": read_parquet(smk.input.regions),
               "pi_gains": read_parquet(smk.input.pi_gains)}
+    # every baseline gets the tables: each reads what its family needs (feed-forward none)
     controllers = {name: (lambda name=name: controller_from_tables(
-        name, mpc=smk.params.mpc, dt_s=dt, **(tables if name == "pi" else {})))
-        for name in BASELINES}
+        name, mpc=smk.params.mpc, dt_s=dt, **tables)) for name in BASELINES}
     runs, metrics = tip_in_out_runs(params, steps, controllers, dt, num["substeps"], desired)
     limits = getattr(smk.input, "limits", None)   # none for a black-box plant
     table = tip_in_out_verdicts(metrics, read_parquet(limits) if limits else None,

@@ -12,7 +12,41 @@ from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.regions import RegionTable
-from airpath.study import controller_spec
+from airpath.study import ControllerSpec, controller_spec
+
+
+def _feed_forward(spec: ControllerSpec, **inputs) -> Controller:
+    """Feed-forward only: needs no input."""
+    return FeedForwardOnly()
+
+
+def _mpc(spec: ControllerSpec, *, lpv: LPVModel | None, weights: pd.DataFrame | None,
+         regions: RegionTable | None, mpc_cfg: MPCConfig | None, **inputs) -> Controller:
+    """A region-scheduled MPC of ``spec``'s model (its fuel term and preview as ``spec`` says)."""
+    name = spec.name
+    if lpv is None or weights is None or regions is None or mpc_cfg is None:
+        raise InputError(name, "inputs", "an LPV model, tuned weights, regions, MPC config")
+    if not spec.fuel_disturbance:   # Model C without its measured fuel term
+        mpc_cfg = replace(mpc_cfg, fuel_disturbance=False)
+    if spec.preview and mpc_cfg.preview_steps == 0:
+        raise InputError(name, "mpc.preview_s", "a preview > 0 (closed_loop.preview_s)",
+                         mpc_cfg.preview_s)
+    return RegionScheduledMPC(name, lpv, mpc_cfg, weights_by_region(weights, spec.model),
+                              regions)
+
+
+def _pi(spec: ControllerSpec, *, pi_gains: pd.DataFrame | None, regions: RegionTable | None,
+        dt_s: float, u_min, u_max, **inputs) -> Controller:
+    """The gain-scheduled PI at period dt_s [s] within u_min, u_max [%]."""
+    from airpath.control.pi import GainScheduledPI
+
+    if pi_gains is None or regions is None:
+        raise InputError(spec.name, "inputs", "tuned PI gains and regions")
+    return GainScheduledPI.from_table(pi_gains, regions, dt_s=dt_s, u_min=u_min, u_max=u_max)
+
+
+# family (airpath.study.ControllerSpec.family) -> builder(spec, **build_controller's inputs)
+BUILDERS = {"ff": _feed_forward, "mpc": _mpc, "pi": _pi}
 
 
 def build_controller(name: str, *, lpv: LPVModel | None = None, weights: pd.DataFrame | None = None,
@@ -23,23 +57,36 @@ def build_controller(name: str, *, lpv: LPVModel | None = None, weights: pd.Data
     weights, regions, mpc_cfg; a preview MPC an mpc_cfg with preview_s > 0); or the PI (needs
     pi_gains, regions; dt_s and the input bounds u_min, u_max [%])."""
     spec = controller_spec(name)
-    if spec.family == "ff":
-        return FeedForwardOnly()
-    if spec.family == "mpc":
-        if lpv is None or weights is None or regions is None or mpc_cfg is None:
-            raise InputError(name, "inputs", "an LPV model, tuned weights, regions, MPC config")
-        if not spec.fuel_disturbance:   # Model C without its measured fuel term
-            mpc_cfg = replace(mpc_cfg, fuel_disturbance=False)
-        if spec.preview and mpc_cfg.preview_steps == 0:
-            raise InputError(name, "mpc.preview_s", "a preview > 0 (closed_loop.preview_s)",
-                             mpc_cfg.preview_s)
-        return RegionScheduledMPC(name, lpv, mpc_cfg, weights_by_region(weights, spec.model),
-                                  regions)
-    from airpath.control.pi import GainScheduledPI
+    return BUILDERS[spec.family](spec, lpv=lpv, weights=weights, regions=regions,
+                                 mpc_cfg=mpc_cfg, pi_gains=pi_gains, dt_s=dt_s, u_min=u_min,
+                                 u_max=u_max)
 
-    if pi_gains is None or regions is None:
-        raise InputError(name, "inputs", "tuned PI gains and regions")
-    return GainScheduledPI.from_table(pi_gains, regions, dt_s=dt_s, u_min=u_min, u_max=u_max)
+
+def _feed_forward_tables(name: str, **tables) -> dict:
+    """Feed-forward only reads no table."""
+    return {}
+
+
+def _mpc_tables(name: str, *, mpc: dict, lpv: pd.DataFrame | None,
+                weights: pd.DataFrame | None, source: str, **tables) -> dict:
+    """The LPV model (on the config's structure), the tuned weights and the MPC config."""
+    if lpv is None or weights is None:
+        raise InputError(name, "inputs", "the LPV table and the tuned weights")
+    cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
+    return {"lpv": LPVModel.from_table(lpv, source=source, structure=cfg.structure),
+            "weights": weights, "mpc_cfg": cfg}
+
+
+def _pi_tables(name: str, *, mpc: dict, dt_s: float, pi_gains: pd.DataFrame | None,
+               **tables) -> dict:
+    """The tuned gains, the input bounds u_min, u_max [%] and the period dt_s [s]."""
+    if pi_gains is None:
+        raise InputError(name, "inputs", "the tuned PI gains")
+    return {"pi_gains": pi_gains, "u_min": mpc["u_min"], "u_max": mpc["u_max"], "dt_s": dt_s}
+
+
+# family -> build_controller's inputs (but regions) from the tables and the mpc config section
+TABLE_INPUTS = {"ff": _feed_forward_tables, "mpc": _mpc_tables, "pi": _pi_tables}
 
 
 def controller_from_tables(name: str, *, mpc: dict, dt_s: float,
@@ -53,14 +100,6 @@ def controller_from_tables(name: str, *, mpc: dict, dt_s: float,
     kw = {}
     if regions is not None:
         kw["regions"] = RegionTable.from_regions(regions)
-    if family == "mpc":
-        if lpv is None or weights is None:
-            raise InputError(name, "inputs", "the LPV table and the tuned weights")
-        cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
-        kw.update(lpv=LPVModel.from_table(lpv, source=source, structure=cfg.structure),
-                  weights=weights, mpc_cfg=cfg)
-    elif family == "pi":
-        if pi_gains is None:
-            raise InputError(name, "inputs", "the tuned PI gains")
-        kw.update(pi_gains=pi_gains, u_min=mpc["u_min"], u_max=mpc["u_max"], dt_s=dt_s)
+    kw.update(TABLE_INPUTS[family](name, mpc=mpc, dt_s=dt_s, lpv=lpv, weights=weights,
+                                   pi_gains=pi_gains, source=source))
     return build_controller(name, **kw)

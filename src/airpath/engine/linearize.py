@@ -37,11 +37,10 @@ from airpath.engine.model import (
     IT_WE,
     NX,
     NY,
-    OUT,
     outputs_one,
     step_one,
 )
-from airpath.engine.simulate import Plant
+from airpath.engine.simulate import Plant, p_im_bar_x_egr
 from airpath.errors import InputError
 from airpath.units import vgt_closed_to_open_pct
 
@@ -144,7 +143,7 @@ class _PeriodMap:
         """[p_im bar, x_egr] of the state x (NX,)."""
         outputs_one(np.ascontiguousarray(x, dtype=np.float64), self.speed, self.fuel_mg,
                     self.plant.p, self.plant.transient, self.y)
-        return np.array([self.y[OUT["p_im_pa"]] / 1e5, self.y[OUT["x_egr"]]])
+        return np.array(p_im_bar_x_egr(self.y))
 
 
 def discrete_linearization(

@@ -31,6 +31,7 @@ from airpath.engine.steady_state import (
     settle_batch,
 )
 from airpath.errors import InputError
+from airpath.units import PA_PER_BAR
 
 
 @dataclass(frozen=True)
@@ -219,14 +220,14 @@ def build_setpoint_maps(
             {
                 "speed_rpm": speed,
                 "fuel_mm3": fuel,
-                "p_im_bar": y[OUT["p_im_pa"]] / 1e5,
+                "p_im_bar": y[OUT["p_im_pa"]] / PA_PER_BAR,
                 "x_egr": y[OUT["x_egr"]],
                 "u_egr_pct": ss.u_egr_pct,
                 "u_vgt_pct": ss.u_vgt_pct,
                 "lambda": y[OUT["lambda"]],
                 "torque_nm": y[OUT["torque_nm"]],
                 "maf_kg_s": y[OUT["w_c_kg_s"]],
-                "p_em_bar": y[OUT["p_em_pa"]] / 1e5,
+                "p_em_bar": y[OUT["p_em_pa"]] / PA_PER_BAR,
                 "turbo_speed_rad_s": y[OUT["turbo_speed_rad_s"]],
                 "t_em_k": y[OUT["t_em_k"]],
                 "t_we_k": y[OUT["t_we_k"]],

@@ -30,7 +30,7 @@ from airpath.engine.model import (
 )
 from airpath.engine.params import EngineParams
 from airpath.errors import InputError
-from airpath.units import vgt_closed_to_open_pct, vgt_open_to_closed_pct
+from airpath.units import PA_PER_BAR, vgt_closed_to_open_pct, vgt_open_to_closed_pct
 
 
 @dataclass
@@ -202,6 +202,13 @@ class Plant:
         )
 
 
+def p_im_bar_x_egr(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The controlled pair of plant outputs y (..., NY): p_im [bar] and x_egr [-], each of
+    shape y.shape[:-1] (a scalar for one output vector)."""
+    # [()] turns the 0-d view of one output vector into a scalar; a view stays a view
+    return y[..., OUT["p_im_pa"]] / PA_PER_BAR, y[..., OUT["x_egr"]][()]
+
+
 def outputs_frame(out: np.ndarray, dt_s: float, t0_s: float = 0.0):
     """One engine's outputs (n, NY) as a DataFrame in edge units (bar, %, K, kg/s)."""
     import pandas as pd
@@ -210,8 +217,8 @@ def outputs_frame(out: np.ndarray, dt_s: float, t0_s: float = 0.0):
     return pd.DataFrame(
         {
             "t_s": t0_s + dt_s * np.arange(n),
-            "p_im_bar": out[:, OUT["p_im_pa"]] / 1e5,
-            "p_em_bar": out[:, OUT["p_em_pa"]] / 1e5,
+            "p_im_bar": out[:, OUT["p_im_pa"]] / PA_PER_BAR,
+            "p_em_bar": out[:, OUT["p_em_pa"]] / PA_PER_BAR,
             "x_egr": out[:, OUT["x_egr"]],
             "maf_kg_s": out[:, OUT["w_c_kg_s"]],
             "w_egr_kg_s": out[:, OUT["w_egr_kg_s"]],

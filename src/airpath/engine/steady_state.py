@@ -38,7 +38,7 @@ from airpath.engine.model import (
 )
 from airpath.engine.params import EngineParams
 from airpath.engine.simulate import Plant
-from airpath.units import vgt_closed_to_open_pct, vgt_open_to_closed_pct
+from airpath.units import PA_PER_BAR, vgt_closed_to_open_pct, vgt_open_to_closed_pct
 
 GAS = np.array([IP_IM, IP_EM, IX_OIM, IX_OEM, IW_T])
 # Variable scales (Pa, Pa, -, -, rad/s) and residual time scales: residual = dx * T / scale, so
@@ -67,7 +67,7 @@ class SteadyState:
 
     @property
     def p_im_bar(self) -> float:
-        return float(self.y[OUT["p_im_pa"]] / 1e5)
+        return float(self.y[OUT["p_im_pa"]] / PA_PER_BAR)
 
     @property
     def x_egr(self) -> float:
@@ -229,7 +229,8 @@ def actuators_for_targets(
         u_egr, u_vgt_open = v[5:] * u_scale
         r = _scaled_residual(z, speed, u_delta, u_egr, u_vgt_open, p, y)
         return np.concatenate(
-            [r, [(y[OUT["p_im_pa"]] / 1e5 - p_im_bar) * 10.0, (y[OUT["x_egr"]] - x_egr) * 10.0]]
+            [r, [(y[OUT["p_im_pa"]] / PA_PER_BAR - p_im_bar) * 10.0,
+                 (y[OUT["x_egr"]] - x_egr) * 10.0]]
         )
 
     v0 = np.concatenate(

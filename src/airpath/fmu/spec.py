@@ -17,14 +17,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from airpath.errors import InputError
+from airpath.units import PA_PER_BAR
 
 CASES = ("I", "II")
 INPUT_SIGNALS = ("speed_rpm", "fuel_mm3", "u_egr_pct", "u_vgt_pct")
 # study output signal -> (model output, factor from the study's unit to the model's SI unit)
 OUTPUT_SIGNALS = {
-    "p_im_bar": ("p_im_pa", 1e5),
+    "p_im_bar": ("p_im_pa", PA_PER_BAR),
     "x_egr": ("x_egr", 1.0),
-    "p_em_bar": ("p_em_pa", 1e5),
+    "p_em_bar": ("p_em_pa", PA_PER_BAR),
     "t_em_k": ("t_em_k", 1.0),
     "maf_kg_s": ("w_c_kg_s", 1.0),
     "w_egr_kg_s": ("w_egr_kg_s", 1.0),

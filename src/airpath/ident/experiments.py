@@ -18,6 +18,7 @@ import pandas as pd
 
 from airpath.engine.params import EngineParams
 from airpath.engine.plant import make_plant
+from airpath.engine.simulate import p_im_bar_x_egr
 from airpath.errors import InputError
 from airpath.ident.arx import fit_arx_lstsq
 from airpath.ident.excitation import random_step_inputs
@@ -105,6 +106,7 @@ def run_excitation(params: EngineParams, steady: pd.DataFrame, spec: ExcitationS
         out = plant.simulate(state, speed, u[:, :, 2], u[:, :, 0], u[:, :, 1],
                              signals=("p_im_bar", "x_egr"))
         plant.release(state)
+        p_im, x_egr = p_im_bar_x_egr(out)
         frames.append(pd.DataFrame({
             "point": np.repeat(np.arange(n_pts), n),
             "speed_rpm": speed.ravel(),
@@ -115,8 +117,8 @@ def run_excitation(params: EngineParams, steady: pd.DataFrame, spec: ExcitationS
             "u_egr_pct": u[:, :, 0].ravel(),
             "u_vgt_pct": u[:, :, 1].ravel(),
             "fuel_mm3": u[:, :, 2].ravel(),
-            "p_im_bar": out[:, :, 0].ravel() / 1e5,
-            "x_egr": out[:, :, 2].ravel(),
+            "p_im_bar": p_im.ravel(),
+            "x_egr": x_egr.ravel(),
         }))
         if progress is not None:
             progress(j + 1, len(jobs))

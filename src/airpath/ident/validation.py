@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from airpath.engine.model import OUT
 from airpath.engine.params import EngineParams
 from airpath.engine.plant import make_plant
+from airpath.engine.simulate import p_im_bar_x_egr
 from airpath.errors import InputError
 from airpath.ident.metrics import H_STEPS, error_table
 from airpath.lpv import LPVModel
@@ -45,7 +45,7 @@ def open_loop_validation(params: EngineParams, traj: pd.DataFrame, models: dict[
     out = plant.simulate(state, speed, fuel, u[:, 0], u[:, 1],
                          signals=("p_im_bar", "x_egr"))[0]
     plant.release(state)
-    x_plant = np.column_stack([out[:, OUT["p_im_pa"]] / 1e5, out[:, OUT["x_egr"]]])
+    x_plant = np.column_stack(p_im_bar_x_egr(out))
     res = pd.DataFrame({"t_s": traj["t_s"].to_numpy(float), "speed_rpm": speed, "fuel_mm3": fuel,
                         "u_egr_pct": u[:, 0], "u_vgt_pct": u[:, 1],
                         "p_im_bar": x_plant[:, 0], "x_egr": x_plant[:, 1]})

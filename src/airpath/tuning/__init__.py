@@ -4,9 +4,10 @@ regions :mod:`airpath.regions`; the analytic G(s) helpers are in :mod:`airpath.t
 
 Pure functions: the closed-loop harness is passed in as a callable to :func:`tune_weights`.
 The study's closed-loop experiments on top of it are ``experiment`` (fuel steps and cycle
-windows, one region's tuning), ``pair`` (one controller family in one region), ``stability``
-(the certificate), ``limits`` (the plant's response limit) and ``example`` (the tuning
-example); not imported here.
+windows, one region's tuning), ``pair`` (one controller family in one region), ``families``
+(what the calibration needs of each family, behind one protocol), ``stability`` (the
+certificate), ``limits`` (the plant's response limit) and ``example`` (the tuning example);
+not imported here.
 """
 
 from airpath.tuning.objective import (

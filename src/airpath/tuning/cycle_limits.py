@@ -58,13 +58,13 @@ from scipy.optimize import least_squares
 from airpath.engine.linearize import INPUT_SCALE_PCT, STATE_SCALE, input_lags
 from airpath.engine.model import NX, NY, OUT, series_batch, series_one
 from airpath.engine.params import EngineParams
-from airpath.engine.simulate import Plant, PlantState
+from airpath.engine.simulate import Plant, PlantState, p_im_bar_x_egr
 from airpath.engine.steady_state import equilibrium
 from airpath.errors import InputError
 from airpath.metrics import actuator_travel, tracking_errors
 from airpath.study import CYCLE_LIMITS
 from airpath.tuning.limits import _replicate, block_layout
-from airpath.units import vgt_closed_to_open_pct
+from airpath.units import PA_PER_BAR, vgt_closed_to_open_pct
 
 SOURCE = "config: closed_loop.cycle_limits"
 SERIES_COLUMNS = ("t_s", "speed_rpm", "fuel_mm3", "p_im_trg_bar", "x_egr_trg", "p_im_bar",
@@ -353,7 +353,7 @@ class HorizonProblem:
 
     def _residuals(self, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Residuals (m, 2h + nv) of outputs y (m, h, NY) and decision vectors z (m, nv)."""
-        e_p = (y[:, :, OUT["p_im_pa"]] / 1e5 - self.ref[:, 0]) * self.w_p
+        e_p = (y[:, :, OUT["p_im_pa"]] / PA_PER_BAR - self.ref[:, 0]) * self.w_p
         e_x = (y[:, :, OUT["x_egr"]] - self.ref[:, 1]) * self.w_x
         u = z.reshape(z.shape[0], self.nb, 2)
         du = np.diff(np.concatenate([np.broadcast_to(self.history[0], (z.shape[0], 1, 2)), u],
@@ -467,7 +467,7 @@ class HorizonProblem:
         self.n_lin += 1
         self.periods += n_eng
         x1 = x.reshape(n_seg, m, NX)
-        yo = np.stack([y[:, 0, OUT["p_im_pa"]] / 1e5, y[:, 0, OUT["x_egr"]]], axis=1)
+        yo = np.stack(p_im_bar_x_egr(y[:, 0]), axis=1)
         yo = yo.reshape(n_seg, m, 2)
         dx = (x1[:, 1:] - x1[:, :1]) / steps[:, :, None]                  # (n_seg, n_d, NX)
         F = np.zeros((n_seg, ns, ns))
@@ -686,8 +686,8 @@ def cycle_limit(params: EngineParams, traj: pd.DataFrame, spec: LimitSpec,
         u_plan = prob.sequence(z)
         c = min(r_s, n - k)
         y = plant.simulate(state, speed[k:k + c], fuel[k:k + c], u_plan[:c, 0], u_plan[:c, 1])[0]
-        y_rec[k:k + c] = np.c_[y[:, OUT["p_im_pa"]] / 1e5, y[:, OUT["x_egr"]],
-                               y[:, OUT["lambda"]]]
+        p_im, x_egr = p_im_bar_x_egr(y)
+        y_rec[k:k + c] = np.c_[p_im, x_egr, y[:, OUT["lambda"]]]
         u_rec[k:k + c] = u_plan[:c]
         it_rec[k] = n_lin
         history = np.concatenate([u_plan[:c][::-1], history])[:n_hist]

@@ -13,7 +13,8 @@ from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.regions import OperatingPoint, RegionTable
 from airpath.tuning.experiment import StepExperiment, mpc_weights, step_cases
-from airpath.tuning.pair import region_mpc, single_region_table
+from airpath.tuning.families import region_mpc
+from airpath.tuning.pair import single_region_table
 
 RUN_LABELS = ("start weights", "tuned weights")
 

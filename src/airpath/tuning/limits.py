@@ -52,6 +52,7 @@ from airpath.engine.simulate import Plant, PlantState
 from airpath.errors import InputError
 from airpath.tuning.experiment import step_cases, step_response_metrics, tip_in_out_steps
 from airpath.tuning.objective import OUTPUTS, effective_t90_s
+from airpath.units import PA_PER_BAR
 
 DEFAULT_FLOOR = {"p_im": 0.02, "x_egr": 0.01}   # the calibration's min_step [bar, -]
 SERIES_COLUMNS = ("t_s", "speed_rpm", "fuel_mm3", "p_im_trg_bar", "x_egr_trg", "p_im_bar",
@@ -206,7 +207,7 @@ def response_limit(params: EngineParams, traj: pd.DataFrame, x0: np.ndarray, dt_
         st = _replicate(state0, m)
         y = plant.simulate(st, np.broadcast_to(sp, (m, n_post)),
                            np.broadcast_to(fu, (m, n_post)), u_e, u_v)
-        e_p = out_w[0] * (y[:, :, OUT["p_im_pa"]] / 1e5 - r[:, 0]) / scale[0]
+        e_p = out_w[0] * (y[:, :, OUT["p_im_pa"]] / PA_PER_BAR - r[:, 0]) / scale[0]
         e_x = out_w[1] * (y[:, :, OUT["x_egr"]] - r[:, 1]) / scale[1]
         if overshoot_weight != 1.0:
             e_p = np.where(e_p * direction[0] > 0, overshoot_weight * e_p, e_p)
@@ -271,7 +272,7 @@ def response_limit(params: EngineParams, traj: pd.DataFrame, x0: np.ndarray, dt_
     df = pd.DataFrame({
         "t_s": t, "speed_rpm": speed, "fuel_mm3": fuel,
         "p_im_trg_bar": ref[:, 0], "x_egr_trg": ref[:, 1],
-        "p_im_bar": y[:, OUT["p_im_pa"]] / 1e5, "x_egr": y[:, OUT["x_egr"]],
+        "p_im_bar": y[:, OUT["p_im_pa"]] / PA_PER_BAR, "x_egr": y[:, OUT["x_egr"]],
         "u_egr_pct": np.r_[ff[:k0, 0], u_e[0]], "u_vgt_pct": np.r_[ff[:k0, 1], u_v[0]],
         "u_egr_ff_pct": ff[:, 0], "u_vgt_ff_pct": ff[:, 1], "lambda": y[:, OUT["lambda"]],
     })

@@ -12,31 +12,26 @@ is set up at every grid node of the region where the model allows offset-free co
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict
 
 import numpy as np
 import pandas as pd
 
 from airpath.control.base import Controller
-from airpath.control.factory import build_controller
-from airpath.control.pi import PAIRING
 from airpath.engine.params import EngineParams
 from airpath.engine.torque import OperatingMaps
-from airpath.errors import InputError
 from airpath.lpv import LPVModel
-from airpath.mpc import MPCConfig, MPCWeights
+from airpath.mpc import MPCConfig
 from airpath.regions import OperatingPoint, RegionTable, region_at, representative_points
-from airpath.study import CONTROLLERS, STUDY_MPCS
 from airpath.tuning.cycle_score import CycleObjectiveConfig
 from airpath.tuning.experiment import (
     CASES,
     limits_at,
-    mpc_weights,
     prepare_cycle_windows,
     search_order,
     tune_region,
     tuning_spec,
 )
+from airpath.tuning.families import DesignGain, tuned_family
 from airpath.tuning.objective import OUTPUTS, Evaluation, objective
 from airpath.tuning.search import TuningResult
 from airpath.tuning.stability import (
@@ -46,9 +41,6 @@ from airpath.tuning.stability import (
     stability_margin,
 )
 
-# The tuned families: the study's three MPCs (one per model) and the PI.
-FAMILIES = (*STUDY_MPCS, "pi")
-
 
 def single_region_table(regions: RegionTable, region: int) -> RegionTable:
     """The grid of ``regions`` with every node in ``region``: a controller on it uses the one
@@ -57,67 +49,37 @@ def single_region_table(regions: RegionTable, region: int) -> RegionTable:
                        np.full(regions.regions.shape, int(region)))
 
 
-def region_mpc(family: str, region: int, weights: MPCWeights, single_region: RegionTable,
-               lpv: LPVModel, mpc_cfg: MPCConfig) -> Controller:
-    """The MPC ``family`` ("mpc_A", ...) with ``weights`` for ``region``, on a
-    `single_region_table` (so at every operating point)."""
-    row = {"model": CONTROLLERS[family].model, "region": int(region), **asdict(weights)}
-    return build_controller(family, lpv=lpv, weights=pd.DataFrame([row]), regions=single_region,
-                            mpc_cfg=mpc_cfg)
-
-
 class RegionCandidates:
     """Callable: the search's values {name: linear value} -> the candidate controller.
 
     MPC families take the parameters of airpath.tuning.experiment.mpc_weights (tuning_cfg's
-    x_egr_scale, p_im_scale_bar); "pi" takes the gains kp_vgt, ki_vgt, kp_egr, ki_egr.
-    mpc: the config's mpc section (for the PI only u_min, u_max [%] are read).
+    x_egr_scale, p_im_scale_bar); "pi" takes the gains kp_vgt, ki_vgt, kp_egr, ki_egr
+    (airpath.tuning.families). mpc: the config's mpc section (for the PI only u_min, u_max [%]
+    are read).
     """
 
     def __init__(self, family: str, region: int, regions: RegionTable, tuning_cfg: dict,
                  mpc: dict, dt_s: float, lpv: LPVModel | None = None,
                  mpc_cfg: MPCConfig | None = None):
-        if family not in FAMILIES:
-            raise InputError("tune_pair", "family", f"one of {FAMILIES}", family)
-        self.family = family
+        self.family = tuned_family(family, tuning_cfg)
         self.region = int(region)
         self.regions = single_region_table(regions, region)   # once, not per candidate
-        mpc_family = family != "pi"
-        self.x_egr_scale = tuning_cfg["x_egr_scale"] if mpc_family else None
-        self.p_im_scale_bar = tuning_cfg["p_im_scale_bar"] if mpc_family else None
         self.mpc = mpc
         self.dt_s = dt_s
         self.lpv, self.mpc_cfg = lpv, mpc_cfg
 
-    def weights(self, values: dict[str, float]) -> MPCWeights:
-        """The MPC weights of the search values."""
-        return mpc_weights(values, self.x_egr_scale, self.p_im_scale_bar)
-
     def __call__(self, values: dict[str, float]) -> Controller:
-        if self.family == "pi":
-            gains = pd.DataFrame([{"region": self.region, **values}])
-            return build_controller("pi", pi_gains=gains, regions=self.regions, dt_s=self.dt_s,
-                                    u_min=self.mpc["u_min"], u_max=self.mpc["u_max"])
-        return region_mpc(self.family, self.region, self.weights(values), self.regions,
-                          self.lpv, self.mpc_cfg)
-
-
-def design_gain(lpv: LPVModel | None):
-    """The steady-state gain (2, 2) at (speed, fuel) that a controller family is designed on:
-    the MPC's model's (``lpv``), or the PI's pairing (EGR on x_egr, VGT on p_im) for None."""
-    if lpv is None:
-        return lambda speed_rpm, fuel_mm3: PAIRING
-    return lambda speed_rpm, fuel_mm3: lpv.at(speed_rpm, fuel_mm3).dc_gain()
+        return self.family.controller(values, self.region, self.regions, mpc=self.mpc,
+                                      dt_s=self.dt_s, lpv=self.lpv, mpc_cfg=self.mpc_cfg)
 
 
 def certificate_linearizations(params: EngineParams, maps: OperatingMaps, regions: RegionTable,
-                               region: int, lpv: LPVModel | None, dt_s: float, substeps: int
+                               region: int, gain: DesignGain, dt_s: float, substeps: int
                                ) -> tuple[list, list[tuple[float, float]]]:
     """(linearizations, excluded): the plant's linearizations at the region's grid nodes where
-    the design gain (`design_gain`: the MPC's model, or the PI's pairing for lpv None) is
+    the design gain (the family's ``design_gain``: the MPC's model, or the PI's pairing) is
     integral-controllable, and the (speed [rpm], fuel [mm^3]) nodes where it is not (no
     offset-free loop on it is stable there: left out of the certificate)."""
-    gain = design_gain(lpv)
     frame = regions.to_frame()
     nodes = frame.loc[frame["region"] == region, ["speed_rpm", "fuel_mm3"]]
     lins, excluded = [], []
@@ -143,10 +105,7 @@ def certificate_columns(candidates: RegionCandidates, values: dict[str, float], 
     out = {"closed_loop_spectral_radius_max": radius, "stability_margin": margin,
            "certified": bool(radius < margin),
            "certificate_excluded": ";".join(f"{s:g}/{f:g}" for s, f in excluded) or "none"}
-    if candidates.family != "pi":
-        w = candidates.weights(values)
-        out = {"q_p_im": w.q_p_im, "q_x_egr": w.q_x_egr, **out}
-    return out
+    return {**candidates.family.certificate_columns(values), **out}
 
 
 def tune_pair(family: str, region: int, *, params: EngineParams, maps: OperatingMaps,
@@ -169,17 +128,11 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
     log = log or logging.getLogger(__name__)
     tun, dt, substeps = tuning_cfg, numerics["dt_control_s"], numerics["substeps"]
     points = representative_points(regions, region, tun["points_per_region"])
-    lpv = cfg = None
-    if family == "pi":
-        start, bounds = tun["pi"]["start_log10"], tun["pi"]["bounds_log10"]
-    else:
-        start, bounds = tun["search"]["start_log10"], tun["search"]["bounds_log10"]
-        if lpv_table is None:
-            raise InputError("tune_pair", "lpv_table", f"the LPV table of {family}", "none")
-        cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
-        lpv = LPVModel.from_table(lpv_table, source=lpv_source, structure=cfg.structure)
+    fam = tuned_family(family, tun)
+    start, bounds = fam.search_space(tun)
+    lpv, cfg = fam.design_model(mpc, lpv_table, lpv_source)
     candidates = RegionCandidates(family, region, regions, tun, mpc, dt, lpv, cfg)
-    model = CONTROLLERS[family].model or family   # the PI's rows: model "pi"
+    model = fam.model
     slowest_mode_s = tun["certificate"]["slowest_mode_s"]
 
     if not points:
@@ -191,8 +144,8 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
     log.info("%s, region %d, points %s", family, region,
              [(p.speed_rpm, p.fuel_mm3) for p in points])
     # the certificate is checked at every grid point of the region
-    lins, excluded = certificate_linearizations(params, maps, regions, region, lpv, dt,
-                                                substeps)
+    lins, excluded = certificate_linearizations(params, maps, regions, region,
+                                                fam.design_gain(lpv), dt, substeps)
     if excluded:
         log.warning("%s is not integral-controllable at %s (the sign of its design gain's "
                     "determinant differs from the plant's): no offset-free loop on it is "

@@ -1,0 +1,60 @@
+"""The controller factory: one builder per controller family, each from the artefacts' tables."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from airpath.control.base import FeedForwardOnly
+from airpath.control.factory import BUILDERS, TABLE_INPUTS, controller_from_tables
+from airpath.control.mpc_controller import RegionScheduledMPC
+from airpath.control.pi import GainScheduledPI, PIGains
+from airpath.errors import InputError
+from airpath.mpc import MPCWeights
+from airpath.mpc.synthetic import synthetic_lpv
+from airpath.regions import RegionTable
+from airpath.study import CONTROLLERS
+
+TABLE = RegionTable(np.array([1000.0, 2000.0, 3000.0]), np.array([10.0, 50.0, 90.0]),
+                    [[1, 2, 3], [1, 2, 3], [4, 5, 6]])
+MPC = {"u_min": [5.0, 0.0], "u_max": [95.0, 90.0], "x_min": [0.5, 0.0], "x_max": [4.0, 0.6],
+       "structure": "first_order"}
+W = {"q_p_im": 100.0, "q_x_egr": 1000.0, "r_egr": 0.5, "r_vgt": 2.0}
+GAINS = {"kp_vgt": 20.0, "ki_vgt": 60.0, "kp_egr": 80.0, "ki_egr": 200.0}
+
+
+def tables(model="B"):
+    """Every table a controller of the study may read, as the rules pass them."""
+    return {"regions": TABLE.to_frame(), "lpv": synthetic_lpv(3, 3, seed=3).to_table(),
+            "weights": pd.DataFrame([{"model": model, "region": r, **W} for r in range(1, 7)]),
+            "pi_gains": pd.DataFrame([{"region": r, **GAINS} for r in range(1, 7)])}
+
+
+def test_every_family_has_a_builder_and_its_tables():
+    families = {c.family for c in CONTROLLERS.values()}
+    assert set(BUILDERS) == families and set(TABLE_INPUTS) == families
+
+
+def test_each_controller_reads_only_what_its_family_needs():
+    # feed-forward only with every table beside it (tip_in_out_baselines passes them all)
+    assert isinstance(controller_from_tables("ff_only", mpc=MPC, dt_s=0.02, **tables()),
+                      FeedForwardOnly)
+    assert isinstance(controller_from_tables("ff_only", mpc=MPC, dt_s=0.02), FeedForwardOnly)
+    pi = controller_from_tables("pi", mpc=MPC, dt_s=0.04, **tables())
+    assert isinstance(pi, GainScheduledPI) and pi.gains == {r: PIGains(**GAINS)
+                                                            for r in range(1, 7)}
+    assert pi.dt == 0.04 and pi.u_min.tolist() == [5.0, 0.0] and pi.u_max.tolist() == [95.0, 90.0]
+    mpc = controller_from_tables("mpc_B", mpc=MPC, dt_s=0.02, **tables())
+    assert isinstance(mpc, RegionScheduledMPC) and mpc.name == "mpc_B"
+    assert mpc.weights == {r: MPCWeights(**W) for r in range(1, 7)}
+    assert list(mpc.mpc.cfg.u_min) == [5.0, 0.0]   # the config section reached the MPC
+
+
+def test_missing_inputs_are_refused():
+    t = tables()
+    with pytest.raises(InputError):
+        controller_from_tables("pi", mpc=MPC, dt_s=0.02, regions=t["regions"])
+    with pytest.raises(InputError):
+        controller_from_tables("mpc_B", mpc=MPC, dt_s=0.02, regions=t["regions"],
+                               lpv=t["lpv"])
+    with pytest.raises(InputError):   # the preview MPC without a preview
+        controller_from_tables("mpc_A_preview", mpc=MPC, dt_s=0.02, **tables("A"))
