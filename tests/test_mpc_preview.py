@@ -74,18 +74,25 @@ def short_run(mpc, plant, n=120, steps=((30, (0.08, -0.01)), (70, (0.9, -0.15)))
 
 # -- preview off: the controller as it was -------------------------------------------------------
 def test_preview_off_is_bit_identical_to_the_controller_before_preview(models):
-    """The digest of the moves of this run on this machine: 70 unconstrained steps answered by
-    the exact LQR rollout without OSQP, then 50 with EGR at its bound. (Against the controller
-    of commit 8799de0, before preview, whose first 70 steps stopped at OSQP's first check: the
-    moves agree within 2e-10 %.)"""
+    """The digest of the moves of this run on this machine, with OSQP on every constrained
+    step (active_set_iterations 0): 70 unconstrained steps answered by the exact LQR rollout
+    without OSQP, then 50 with EGR at its bound. (Against the controller of commit 8799de0,
+    before preview, whose first 70 steps stopped at OSQP's first check: the moves agree within
+    2e-10 %.) With the active-set step (the default) the 50 constrained steps take no OSQP
+    call and their moves are OSQP's within 1e-9 %."""
     lpv, plant = models
-    mpc = RateBasedMPC(lpv, MPCConfig(), W)
+    mpc = RateBasedMPC(lpv, MPCConfig(active_set_iterations=0), W)
     assert mpc.preview_steps == 0 and mpc.layout.n_preview == 0
     u, its, _ = short_run(mpc, plant)
     assert its.tolist() == [0] * 70 + [15] * 50
     assert u[-1, 1].hex() == "0x1.c5e81e9a90d05p+5"
     assert hashlib.sha256(np.ascontiguousarray(u).tobytes()).hexdigest() == \
         "2b85f4aff1fb2d80ecedae538aeeb085da865a4f6844efba60927b23b64f041f"
+    mpc = RateBasedMPC(lpv, MPCConfig(), W)
+    u_as, its_as, diags = short_run(mpc, plant)
+    assert its_as.tolist() == [0] * 120 and mpc.active_set == 50 and mpc.lqr_exact == 70
+    assert all(d.n_active_input_bounds > 0 for d in diags[70:])
+    np.testing.assert_allclose(u_as, u, rtol=0, atol=1e-9)
 
 
 def test_constant_preview_is_the_same_qp(models):

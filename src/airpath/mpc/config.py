@@ -147,6 +147,9 @@ class MPCConfig:
     held over the horizon (the study). At most the horizon; not with prestabilise.
     feedforward: the feed-forward the feedback builds on (airpath.mpc.feedforward.
     FeedforwardConfig or its mapping; "static" is the study's look-up table).
+    active_set_iterations: where the LQR warm start clips an input, up to this many
+    active-set solves (airpath.mpc.active_set) before OSQP is called; 0 = OSQP on every
+    constrained step.
     """
 
     horizon: int = 50
@@ -169,6 +172,7 @@ class MPCConfig:
     authority_pct: tuple[float, float] | None = None
     preview_s: float = 0.0
     feedforward: Any = None
+    active_set_iterations: int = 8
 
     def __post_init__(self):
         try:
@@ -213,6 +217,10 @@ class MPCConfig:
         if not 0 < at < 1:
             raise InputError(SOURCE, "active_tol", "a number in (0, 1)", at)
         object.__setattr__(self, "active_tol", at)
+        ai = self.active_set_iterations
+        if isinstance(ai, bool) or not isinstance(ai, int | np.integer) or ai < 0:
+            raise InputError(SOURCE, "active_set_iterations", "an integer >= 0", ai)
+        object.__setattr__(self, "active_set_iterations", int(ai))
         if self.warm_start not in WARM_START_MODES:
             raise InputError(SOURCE, "warm_start", f"one of {WARM_START_MODES}", self.warm_start)
         if not isinstance(self.accept_inaccurate, bool):

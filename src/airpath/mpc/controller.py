@@ -18,6 +18,7 @@ import scipy.sparse as sp
 
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
+from airpath.mpc.active_set import active_pattern, active_set_solve, clip_pattern
 from airpath.mpc.config import MPCConfig, MPCWeights
 from airpath.mpc.estimator import input_term, kf_correct, kf_predict, transition
 from airpath.mpc.kernels import (
@@ -83,7 +84,8 @@ class RateBasedMPC:
 
     Counters since reset(): failures (fallback events), steps, refreshes (model, DARE and gain
     recomputed), dare_failures, lqr_exact (steps whose unconstrained optimum was feasible: their
-    answer, without a solver call); setups counts OSQP setups (always 1). cfg.dt_s must be the LPV
+    answer, without a solver call), active_set (steps solved by airpath.mpc.active_set, no
+    solver call either); setups counts OSQP setups (always 1). cfg.dt_s must be the LPV
     model's sample time (the model is used as identified, not resampled).
 
     Reference preview (cfg.preview_s > 0, docs/mpc-preview.md): preview_steps = P future
@@ -154,6 +156,21 @@ class RateBasedMPC:
         self._zeros_n = np.zeros(q.n)
         self._zeros_m = np.zeros(q.m)
         self._z_ws = np.zeros(q.n)
+        self._z_as = np.zeros(q.n)
+        self._y_as = np.zeros(q.m)
+        self._fixed = np.zeros((self.N, 2), dtype=np.int8)
+        self._as_iter = cfg.active_set_iterations
+        # the active-set solves' Riccati stages (airpath.mpc.active_set), kept between steps
+        # while the model, the weights and the input box stay
+        nsx = lay.n_xi + 2
+        self._as_V = np.zeros((self.N + 1, nsx, nsx))
+        self._as_v = np.zeros((self.N + 1, nsx))
+        self._as_L = np.zeros((self.N, 2, nsx))
+        self._as_l = np.zeros((self.N, 2))
+        self._as_fixed = np.zeros((self.N, 2), dtype=np.int8)
+        self._fixed_prev = np.zeros((self.N, 2), dtype=np.int8)
+        self._prev_active = False
+        self._as_valid = False
         self._w = np.zeros(lay.n_w)
         self._xi_w = lay.xi_sources()   # xi_0 = w[_xi_w], then e -= r
         # The previewed reference: stages' targets, offsets from r_k, the plan's feed-forward,
@@ -195,6 +212,7 @@ class RateBasedMPC:
         if not isinstance(w, MPCWeights):
             raise InputError("RateBasedMPC", "weights", "an MPCWeights", type(w).__name__)
         self.weights = w
+        self._as_valid = False   # the active-set stages hold the old weights
         self._qe = np.array([w.q_p_im, w.q_x_egr])
         self._r = np.array([w.r_egr, w.r_vgt])
 
@@ -219,17 +237,19 @@ class RateBasedMPC:
         self._plan_age = 0
         self._z_prev = None
         self._yd_prev = None
+        self._prev_active = False
         self._rho_applied = None
         self._zero_counts()
         self._cost_scale = 1.0
         self._ready = True
 
     def _zero_counts(self):
-        """The per-run counts: failures, steps, refreshes, lqr_exact."""
+        """The per-run counts: failures, steps, refreshes, lqr_exact, active_set."""
         self.failures = 0
         self.steps = 0
         self.refreshes = 0
         self.lqr_exact = 0
+        self.active_set = 0
 
     def update_osqp_settings(self, **settings):
         """Change OSQP settings that need no new setup (tolerances, max_iter, time_limit, ...)."""
@@ -394,6 +414,7 @@ class RateBasedMPC:
         sc, q = self.scaling, self.qp
         try:
             if self._needs_refresh(speed, fuel):
+                self._as_valid = False
                 if self._refresh(speed, fuel) >= 0:
                     self._rho_applied = (speed, fuel)
                     self.refreshes += 1
@@ -439,6 +460,7 @@ class RateBasedMPC:
                 self._solver.update_mat(self._Px, self._Ax)
             self._q[q.ie:] = self._lin_sx * self._cost_scale
             mode = self.cfg.warm_start
+            solved = False
             if mode == "lqr" and exact:
                 # The feasible LQR rollout is the QP's optimum and its duals follow by
                 # substitution: OSQP would stop at its first check on this very point
@@ -448,6 +470,35 @@ class RateBasedMPC:
                             q.A_indptr, self._z_ws, self._q, q.ix, q.iu, q.iv, q.ie, q.r_dyn,
                             q.r_def, self._y_ws)
                 z, y = self._z_ws.copy(), self._y_ws.copy()
+                solved = True
+            elif (mode == "lqr" and self._as_iter > 0 and lay.n_preview == 0
+                  and math.isfinite(cost) and self._z_ws[q.ie] <= 0.0
+                  and self._z_ws[q.ie + 1] <= 0.0):
+                # The rollout clipped an input and crossed no state bound: the last step's
+                # active set (else the rollout's clips), corrected by a few active-set solves,
+                # is usually the QP's (docs/mpc-active-set-step.md). A set that passes the
+                # QP's KKT check gives its optimum; otherwise OSQP solves the step from the
+                # rollout, as before.
+                if self._prev_active:   # and its Riccati stages are the cached ones
+                    self._fixed[:] = self._fixed_prev
+                else:
+                    clip_pattern(self._A_xi, self._B_xi, self._K, xi0, u_bar, self.N,
+                                 self._su_lo, self._su_hi, sc.su, self._fixed)
+                self._as_valid = self._as_valid and self._auth is None
+                if active_set_solve(
+                        self._A_xi, self._B_xi, self._K, self._K0, self._P_xi, self._qe,
+                        self._r, xi0, w[0:2] - r_k, u_bar, self.N, sc.sx, sc.su,
+                        self._phi[q.phi_sv:q.phi_sv + 2], self._su_lo, self._su_hi, sx_lo[0],
+                        sx_hi[0], self._Px, q.P_indices, q.P_indptr, self._Ax, q.A_indices,
+                        q.A_indptr, self._q, self._l, q.ix, q.iu, q.iv, q.ie, q.r_dyn,
+                        q.r_def, q.r_u, self._as_iter, self._fixed, self._as_valid,
+                        self._as_fixed, self._as_V, self._as_v, self._as_L, self._as_l,
+                        self._z_as, self._y_as) > 0:
+                    self.active_set += 1
+                    z, y = self._z_as.copy(), self._y_as.copy()
+                    solved = True
+                self._as_valid = True   # its stages hold this step's model and bounds
+            if solved:
                 status_val, status, iters, osqp_s = _SOLVED, "solved", 0, 0.0
             else:
                 self._solver.update_vec(self._q, self._l, self._u)
@@ -481,6 +532,8 @@ class RateBasedMPC:
         u_k = np.minimum(np.maximum(u_bar + self._plan[0], self._lo), self._hi)
         self._z_prev = z
         self._yd_prev = y
+        yb = y[q.r_u:q.r_xlo]
+        self._prev_active = active_pattern(yb, self._fixed_prev)
         if lay.n_preview > 0:
             self._r_pv_solved[:] = self._r_st[1:]
             self._r_solved = self._r_pv_solved
