@@ -2,7 +2,8 @@
 
     python benchmarks/mpc_step.py [--lpv PATH.parquet] [--steps 3000] [--sweep-weights 200]
                                   [--sweep-steps 40] [--refresh-tol 0.1] [--exact-check 300]
-                                  [--noise] [--seed 0] [--only-main] [--osqp KEY=VALUE ...]
+                                  [--noise] [--seed 0] [--only-main] [--against-osqp]
+                                  [--osqp KEY=VALUE ...]
 
 The controller is configured as the study runs it: MPCConfig.from_dict(config.yaml's `mpc`
 section) (structure `delayed`, Kalman estimate, Model C's fuel as a measured disturbance, the
@@ -31,6 +32,11 @@ baseline median / controller median (speedup_vs_baseline) and the first-move dif
 between the two solutions (the controller's in-place updates and exact LQR warm start against
 a fresh setup from zero). Where the two differ by more than 0.1 %, up to --exact-check of those
 QPs are also solved to 1e-9 (untimed) to tell which one is off.
+
+--against-osqp: named baseline "osqp_constrained_steps", the main loop again in the same
+process with active_set_iterations 0 (OSQP on every step the LQR rollout does not answer, the
+controller before the active-set step, docs/mpc-active-set-step.md): its median/p99, the
+ratios and the largest move difference.
 
 Weight sweep (--sweep-weights W, 0 skips): W weight sets drawn log-uniformly within the tuning
 bounds of config.yaml (tuning.search.bounds_log10; q_x_egr = q_p_im * priority *
@@ -342,6 +348,7 @@ def closed_loop(lpv, cfg, speed, fuel, offsets, baseline=False, noise=False, see
                 out["exact"].append((k, out["u"][k].copy(), out["base_u"][k].copy(), ue))
     out["failures"] = mpc.failures
     out["lqr_exact"] = mpc.lqr_exact
+    out["active_set"] = mpc.active_set
     out["statuses"] = dict(statuses)
     return out
 
@@ -482,6 +489,9 @@ def main(argv=None):
     ap.add_argument("--only-main", action="store_true",
                     help="the timed main loop only (no baseline, sweep or shortcut)")
     ap.add_argument("--osqp", nargs="*", metavar="KEY=VALUE", help="OSQP setting overrides")
+    ap.add_argument("--against-osqp", action="store_true",
+                    help="the main loop again with OSQP on every constrained step (baseline "
+                         "osqp_constrained_steps; also with --only-main)")
     args = ap.parse_args(argv)
     if args.steps < 2000:
         print("note: the benchmark is specified for >= 2000 steps", file=sys.stderr)
@@ -517,7 +527,8 @@ def main(argv=None):
           f"{cfg.model_refresh_tol}): median "
           f"{st['median_ms']:.3f} ms, p99 {st['p99_ms']:.3f} ms, max {st['max_ms']:.3f} ms; "
           f"iterations median {np.median(it):.0f} / p99 {pct(it, 99):.0f} / max {it.max():.0f}; "
-          f"fallbacks {main_run['failures']}; exact LQR starts {main_run['lqr_exact']}; RMS "
+          f"fallbacks {main_run['failures']}; exact LQR starts {main_run['lqr_exact']}; "
+          f"active-set steps {main_run['active_set']}; RMS "
           f"error p_im {rm[0] * 1e3:.2f} mbar, x_egr {rm[1] * 1e3:.3f} e-3")
     result = dict(lpv=lpv.name or "synthetic", structure=lpv.structure.spec,
                   estimator=cfg.estimator.kind, feedforward=cfg.feedforward.kind,
@@ -526,6 +537,7 @@ def main(argv=None):
                   iterations_median=float(np.median(it)), iterations_p99=pct(it, 99),
                   iterations_max=int(it.max()),
                   lqr_exact_fraction=main_run["lqr_exact"] / args.steps,
+                  active_set_fraction=main_run["active_set"] / args.steps,
                   status_counts=main_run["statuses"],
                   rms_error_p_im_bar=float(rm[0]), rms_error_x_egr=float(rm[1]),
                   model_refresh_tol=cfg.model_refresh_tol)
@@ -576,6 +588,22 @@ def main(argv=None):
                 baseline_over_1_pct=int(np.sum(eb > 1.0)), controller_worst_step=ex[worst][0])
     else:
         result.update(baseline=None, baseline_median_ms=None, speedup_vs_baseline=None)
+
+    if args.against_osqp and cfg.active_set_iterations > 0:
+        # named baseline "osqp_constrained_steps": the same loop with OSQP on every step the
+        # LQR rollout does not answer (active_set_iterations 0, docs/mpc-active-set-step.md)
+        o_run = closed_loop(lpv, replace(cfg, active_set_iterations=0), speed, fuel, offsets,
+                            noise=args.noise, seed=args.seed)
+        ost = stats(o_run["t_ms"])
+        du = np.abs(main_run["u"] - o_run["u"]).max(axis=1)
+        print(f"baseline osqp_constrained_steps: median {ost['median_ms']:.3f} ms, p99 "
+              f"{ost['p99_ms']:.3f} ms; ratio median {ost['median_ms'] / st['median_ms']:.2f}x, "
+              f"p99 {ost['p99_ms'] / st['p99_ms']:.2f}x; |u - baseline u| max {du.max():.2e} %, "
+              f"median {np.median(du):.2e} %")
+        result.update(osqp_constrained_median_ms=ost["median_ms"],
+                      osqp_constrained_p99_ms=ost["p99_ms"],
+                      speedup_vs_osqp_constrained=ost["median_ms"] / st["median_ms"],
+                      u_diff_vs_osqp_constrained_max_pct=float(du.max()))
 
     if args.only_main:
         result["load_average"] = float(os.getloadavg()[0])

@@ -180,10 +180,6 @@ properties:
       arx_backend: {enum: [sysidentpy, lstsq]}
       max_nfev: {type: integer, minimum: 1}
       structure: {enum: [delayed, first_order]}
-      authority_pct:
-        oneOf:
-          - {type: "null"}
-          - {type: array, items: {$ref: "#/definitions/positive"}, minItems: 2, maxItems: 2}
       max_delay_samples: {type: integer, minimum: 0, maximum: 20}
       max_taps: {type: integer, minimum: 1, maximum: 4}
       max_state_lags: {type: integer, minimum: 1, maximum: 3}
@@ -241,6 +237,11 @@ properties:
       structure: {enum: [delayed, first_order]}
       fuel_disturbance: {type: boolean}
       preview_s: {type: number, minimum: 0}
+      active_set_iterations: {type: integer, minimum: 0, maximum: 100}
+      authority_pct:
+        oneOf:
+          - {type: "null"}
+          - {type: array, items: {$ref: "#/definitions/positive"}, minItems: 2, maxItems: 2}
       estimator:
         type: object
         additionalProperties: false
