@@ -21,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from airpath.mpc.kernels import column_rest, equality_duals, slack_duals
+
 # A bound's dual counts as of the wrong sign beyond this (scaled cost, of order 1).
 DUAL_TOL = 1e-9
 # A free input is past its bound beyond this fraction of its range.
@@ -350,9 +352,9 @@ def plan_to_z(A, B, K0, xi0, e0, u_bar, d, fixed, N, sx, su, sv, u_lo, u_hi, x_l
 
 @njit(cache=True)
 def active_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, b_eq, ix, iu, iv, ie,
-                 r_dyn, r_def, r_u, fixed, drop, y):
+                 r_dyn, r_u, fixed, drop, y):
     """The duals y (m,) of z on the active set ``fixed`` (OSQP's signs: < 0 at a lower bound,
-    > 0 at an upper), by substitution as `kernels.exact_duals` (the soft state bounds
+    > 0 at an upper), by substitution (`kernels.equality_duals`; the soft state bounds
     inactive). b_eq: the right-hand sides of the equality rows 0..r_u-1. Writes drop (N, 2) =
     1 where an active bound's dual has the wrong sign. Returns (bounds to drop, sound): sound
     False when z misses an equality row by EQUALITY_TOL or a free input's gradient is not zero
@@ -367,46 +369,18 @@ def active_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, b_eq, i
     for i in range(r_u):
         if abs(res[i]) > EQUALITY_TOL:
             return 0, False
-    g = -q.copy()
-    for c in range(n):
-        for t in range(P_indptr[c], P_indptr[c + 1]):
-            rr = P_indices[t]
-            g[rr] -= Px[t] * z[c]
-            if rr != c:
-                g[c] -= Px[t] * z[rr]
+    g = equality_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, ix, iu, iv,
+                       r_dyn, r_u, y)
     g_max = 1.0
     for c in range(n):
         g_max = max(g_max, abs(g[c]))
-    for k in range(y.shape[0]):
-        y[k] = 0.0
-    for c in range(iv, ie):
-        t = A_indptr[c]
-        y[A_indices[t]] = g[c] / Ax[t]
-    for c in range(iu - 1, ix - 1, -1):
-        diag = r_dyn + (c - ix)
-        acc = g[c]
-        dv = 0.0
-        for t in range(A_indptr[c], A_indptr[c + 1]):
-            rr = A_indices[t]
-            if rr == diag:
-                dv = Ax[t]
-            elif rr < r_u:
-                acc -= Ax[t] * y[rr]
-        y[diag] = acc / dv
     n_drop = 0
     stationary = True
     for c in range(iu, iv):
         j = (c - iu) // 2
         comp = (c - iu) % 2
         box = r_u + (c - iu)
-        acc = g[c]
-        a_box = 0.0
-        for t in range(A_indptr[c], A_indptr[c + 1]):
-            rr = A_indices[t]
-            if rr == box:
-                a_box = Ax[t]
-            elif rr < r_u:
-                acc -= Ax[t] * y[rr]
+        acc, a_box = column_rest(c, box, g, Ax, A_indices, A_indptr, r_u, y)
         drop[j, comp] = 0
         f = fixed[j, comp]
         if f == 0:
@@ -418,16 +392,14 @@ def active_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, b_eq, i
             if (f < 0 and yb > DUAL_TOL) or (f > 0 and yb < -DUAL_TOL):
                 drop[j, comp] = 1
                 n_drop += 1
-    for c in range(ie, n):
-        last = A_indptr[c + 1] - 1
-        y[A_indices[last]] = g[c] / Ax[last]
+    slack_duals(Ax, A_indices, A_indptr, g, ie, y)
     return n_drop, stationary
 
 
 @njit(cache=True)
 def active_set_solve(A, B, K, K0, P, q_e, r, xi0, e0, u_bar, N, sx, su, sv, u_lo, u_hi, x_lo,
                      x_hi, Px, P_indices, P_indptr, Ax, A_indices, A_indptr, q, b_eq, ix, iu, iv,
-                     ie, r_dyn, r_def, r_u, max_iter, fixed, cache_valid, cached, Vs, vs, Ld, ld,
+                     ie, r_dyn, r_u, max_iter, fixed, cache_valid, cached, Vs, vs, Ld, ld,
                      z, y):
     """The QP's optimum by primal-dual active-set iterations from the active set ``fixed``
     (N, 2) (updated in place), at most max_iter solves. Writes z (n,) and y (m,) (scaled, the
@@ -463,8 +435,8 @@ def active_set_solve(A, B, K, K0, P, q_e, r, xi0, e0, u_bar, N, sx, su, sv, u_lo
         if crossed:
             return -1
         n_drop, stationary = active_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z,
-                                          q, b_eq, ix, iu, iv, ie, r_dyn, r_def, r_u, fixed,
-                                          drop, y)
+                                          q, b_eq, ix, iu, iv, ie, r_dyn, r_u, fixed, drop,
+                                          y)
         if not stationary:
             return -1
         if n_add == 0 and n_drop == 0:

@@ -491,7 +491,7 @@ class RateBasedMPC:
                         self._phi[q.phi_sv:q.phi_sv + 2], self._su_lo, self._su_hi, sx_lo[0],
                         sx_hi[0], self._Px, q.P_indices, q.P_indptr, self._Ax, q.A_indices,
                         q.A_indptr, self._q, self._l, q.ix, q.iu, q.iv, q.ie, q.r_dyn,
-                        q.r_def, q.r_u, self._as_iter, self._fixed, self._as_valid,
+                        q.r_u, self._as_iter, self._fixed, self._as_valid,
                         self._as_fixed, self._as_V, self._as_v, self._as_L, self._as_l,
                         self._z_as, self._y_as) > 0:
                     self.active_set += 1

@@ -356,16 +356,29 @@ def lqr_rollout(A_xi, B_xi, K, K0, P, q_e, r, mu, xi0, e0, u_bar, N, sx, su, u_l
 
 
 @njit(cache=True)
-def exact_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, ix, iu, iv, ie, r_dyn,
-                r_def, y):
-    """Duals y (m,) that make z the KKT point, for a z at the unconstrained optimum.
+def column_rest(c, own_row, g, Ax, A_indices, A_indptr, r_u, y):
+    """(g[c] minus column c's entries in the rows below r_u other than own_row times their
+    duals y, column c's value in own_row): one stationarity row of the QP's KKT system."""
+    acc = g[c]
+    own = 0.0
+    for t in range(A_indptr[c], A_indptr[c + 1]):
+        rr = A_indices[t]
+        if rr == own_row:
+            own = Ax[t]
+        elif rr < r_u:
+            acc -= Ax[t] * y[rr]
+    return acc, own
 
-    With no inequality active, P z + q + A_eq' y_eq = 0; A_eq restricted to the columns of
-    x - r and v is triangular (each v only in its own definition row, each x_{j+1} with a
-    unit coefficient in its own model row and otherwise in later rows), so y_eq follows by
-    substitution: first the definition rows, then the model rows from the last stage back.
-    Px upper triangle (CSC); every other dual is 0.
-    """
+
+@njit(cache=True)
+def equality_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, ix, iu, iv, r_dyn,
+                   r_u, y):
+    """The duals of the equality rows (model and move definitions, rows below r_u) that make z
+    stationary in the columns of x - r and v, by substitution: A_eq restricted to those columns
+    is triangular (each v only in its own definition row, each x_{j+1} with a unit coefficient
+    in its own model row and otherwise in later rows), so the definition rows come first, then
+    the model rows from the last stage back. Every other entry of y (m,) is set to 0. Px upper
+    triangle (CSC). Returns g = -(P z + q) (n,)."""
     n = z.shape[0]
     g = -q.copy()
     for c in range(n):              # g = -(P z + q) with P symmetric from its upper triangle
@@ -376,23 +389,34 @@ def exact_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, ix, iu, 
                 g[c] -= Px[t] * z[rr]
     for k in range(y.shape[0]):
         y[k] = 0.0
-    for c in range(iv, ie):         # v_j: only its definition row
+    for c in range(iv, iv + (iv - iu)):   # v_j: only its definition row
         t = A_indptr[c]
         y[A_indices[t]] = g[c] / Ax[t]
     for c in range(iu - 1, ix - 1, -1):   # x_{j+1}, last stage first
-        diag = r_dyn + (c - ix)
-        acc = g[c]
-        dv = 0.0
-        for t in range(A_indptr[c], A_indptr[c + 1]):
-            rr = A_indices[t]
-            if rr == diag:
-                dv = Ax[t]
-            elif rr < r_def + (ie - iv):
-                acc -= Ax[t] * y[rr]
-        y[diag] = acc / dv
-    for c in range(ie, n):          # eps: its own row eps >= 0 (the soft-bound rows are inactive)
+        acc, dv = column_rest(c, r_dyn + (c - ix), g, Ax, A_indices, A_indptr, r_u, y)
+        y[r_dyn + (c - ix)] = acc / dv
+    return g
+
+
+@njit(cache=True)
+def slack_duals(Ax, A_indices, A_indptr, g, ie, y):
+    """The duals of eps >= 0 (its own last row; the soft-bound rows inactive)."""
+    for c in range(ie, g.shape[0]):
         last = A_indptr[c + 1] - 1
         y[A_indices[last]] = g[c] / Ax[last]
+
+
+@njit(cache=True)
+def exact_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, ix, iu, iv, ie, r_dyn,
+                r_def, y):
+    """Duals y (m,) that make z the KKT point, for a z at the unconstrained optimum.
+
+    With no inequality active, P z + q + A_eq' y_eq = 0: `equality_duals`; every other dual
+    is 0 but the slack's.
+    """
+    g = equality_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z, q, ix, iu, iv,
+                       r_dyn, r_def + (ie - iv), y)
+    slack_duals(Ax, A_indices, A_indptr, g, ie, y)
 
 
 @njit(cache=True)
