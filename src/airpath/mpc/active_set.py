@@ -69,6 +69,18 @@ def _nonzeros(A, B):
 
 
 @njit(cache=True)
+def _sparse_t_times(rows, cols, vals, count, M, out):
+    """out = S' M for the sparse S of the first ``count`` (rows, cols, vals) entries."""
+    out[:, :] = 0.0
+    for e in range(count):
+        c = cols[e]
+        v = vals[e]
+        rr = rows[e]
+        for b in range(M.shape[1]):
+            out[c, b] += v * M[rr, b]
+
+
+@njit(cache=True)
 def riccati_plan(A, B, K, P, q_e, r, xi0, u_bar, N, lo, hi, fixed, j_from, Vs, vs, Ld, ld, d):
     """The optimal moves d (N, 2) [%] with the inputs of ``fixed`` held at their bounds lo, hi
     (2,); A (n, n), B (n, 2) the augmented model, K (2, n) and P (n, n) the DARE's gain and
@@ -133,22 +145,10 @@ def riccati_plan(A, B, K, P, q_e, r, xi0, u_bar, N, lo, hi, fixed, j_from, Vs, v
                     t += 1
                     free[k] = c
                     k += 1
-            # PAc = Pk Ac and the new Vs[j] = Ac' Pk Ac (sparse Ac)
-            PAc[:, :] = 0.0
-            for e in range(t):
-                b2 = cc[e]
-                v = cv[e]
-                rr = cr[e]
-                for a in range(ns):
-                    PAc[a, b2] += v * Pk[rr, a]
+            # PAc = Pk Ac = (Ac' Pk)' (Pk symmetric) and the new Vs[j] = Ac' Pk Ac
+            _sparse_t_times(cr, cc, cv, t, Pk, PAc.T)
             V = Vs[j]
-            V[:, :] = 0.0
-            for e in range(t):
-                a2 = cc[e]
-                v = cv[e]
-                rr = cr[e]
-                for b2 in range(ns):
-                    V[a2, b2] += v * PAc[rr, b2]
+            _sparse_t_times(cr, cc, cv, t, PAc, V)
             # Mc = Bb[:, free]: PM = Pk Mc, H = R_f + Mc' Pk Mc, G1 = Mc' Pk Ac = PM' Ac
             for m in range(k):
                 c = free[m]
