@@ -8,6 +8,27 @@ from airpath.errors import InputError
 from airpath.mpc import DEFAULT_OSQP, MPCConfig, MPCWeights
 
 
+def test_the_schema_and_the_spec_hold_the_same_fields():
+    """Every field of the config schema's `mpc` section is an MPCConfig field (and its
+    estimator's and feed-forward's of theirs) and vice versa: the period dt_s comes from
+    numerics.dt_control_s (workflow common.smk mpc_params), never from the section."""
+    from dataclasses import fields
+    from pathlib import Path
+
+    import yaml
+
+    from airpath.mpc.estimator import EstimatorConfig
+    from airpath.mpc.feedforward import FeedforwardConfig
+
+    schema = yaml.safe_load((Path(__file__).parents[1] / "workflow" / "schemas"
+                             / "config.schema.yaml").read_text())["properties"]["mpc"]
+    props = schema["properties"]
+    assert set(props) == {f.name for f in fields(MPCConfig)} - {"dt_s"}
+    assert "default" not in str(schema)   # the defaults live in the dataclasses only
+    for key, spec in (("estimator", EstimatorConfig), ("feedforward", FeedforwardConfig)):
+        assert set(props[key]["properties"]) == {f.name for f in fields(spec)}
+
+
 def test_defaults_are_the_study_horizon_and_period():
     cfg = MPCConfig()
     assert cfg.horizon == 50

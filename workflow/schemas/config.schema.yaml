@@ -233,6 +233,8 @@ properties:
       model_refresh_tol: {$ref: "#/definitions/nonnegative"}
       warm_start: {enum: [lqr, shift, previous, none]}
       accept_inaccurate: {type: boolean}
+      active_tol: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      prestabilise: {type: boolean}
       osqp: {type: object}
       structure: {enum: [delayed, first_order]}
       fuel_disturbance: {type: boolean}
