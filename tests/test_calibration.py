@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from airpath.tuning.experiment import CASES, mpc_weights
+from airpath.tuning.experiment import STEP_DIRECTIONS, mpc_weights
 from airpath.tuning.objective import OUTPUTS
 from airpath.tuning.pair import empty_region_row
 
@@ -21,6 +21,6 @@ def test_an_empty_region_row_has_every_metric_column_as_nan():
     row = empty_region_row("B", 4, {"q_p_im": 10.0, "x_egr_priority": 1.0, "r_egr": 0.1,
                                     "r_vgt": 0.1})
     for o in OUTPUTS:
-        for c in CASES:
+        for c in STEP_DIRECTIONS:
             assert np.isnan(row[f"t90_{o}_{c}_s"])
     assert row["spec_met"] is False and row["n_evaluations"] == 0 and row["points"] == "none"

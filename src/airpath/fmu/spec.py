@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from airpath.errors import InputError
+from airpath.study import CASES  # the plant's cases, one FMU (or one case parameter) each
 from airpath.units import PA_PER_BAR
 
-CASES = ("I", "II")
 INPUT_SIGNALS = ("speed_rpm", "fuel_mm3", "u_egr_pct", "u_vgt_pct")
 # study output signal -> (model output, factor from the study's unit to the model's SI unit)
 OUTPUT_SIGNALS = {

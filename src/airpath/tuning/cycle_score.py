@@ -18,7 +18,7 @@ import pandas as pd
 from airpath.errors import InputError
 
 # (statistic name with its unit, measured column, target column) and (travel name, column)
-OUTPUTS = (("p_im_bar", "p_im_bar", "p_im_trg_bar"), ("x_egr", "x_egr", "x_egr_trg"))
+OUTPUT_COLUMNS = (("p_im_bar", "p_im_bar", "p_im_trg_bar"), ("x_egr", "x_egr", "x_egr_trg"))
 ACTUATORS = (("egr_pct_per_s", "u_egr_pct"), ("vgt_pct_per_s", "u_vgt_pct"))
 TRAVEL_FLOOR_PCT_PER_S = 0.5   # feed-forward travel below this counts as this (no 0 division)
 
@@ -152,12 +152,12 @@ def window_stats(runs: list[pd.DataFrame], windows: list[CycleWindow],
     (``travel_egr_pct_per_s``, ``travel_vgt_pct_per_s``), mean soft-bound violation of the
     true outputs (``violation``, in units of 0.1 bar / 0.01 x_egr) and the count of QP
     fallbacks."""
-    err = {o: [] for o, _, _ in OUTPUTS}
+    err = {o: [] for o, _, _ in OUTPUT_COLUMNS}
     moves = {a: 0.0 for a, _ in ACTUATORS}
     n_scored, viol, fallbacks = 0, 0.0, 0
     scale = np.array([0.1, 0.01])
     for df, w in zip(runs, windows, strict=True):
-        for o, col, trg in OUTPUTS:
+        for o, col, trg in OUTPUT_COLUMNS:
             e = (df[col].to_numpy(float) - df[trg].to_numpy(float))[w.in_region]
             err[o].append(np.abs(e))
         sc = w.scored
@@ -174,7 +174,7 @@ def window_stats(runs: list[pd.DataFrame], windows: list[CycleWindow],
         if "fallback" in df:
             fallbacks += int(df["fallback"].to_numpy(bool)[sc].sum())
     out = {}
-    for o, _, _ in OUTPUTS:
+    for o, _, _ in OUTPUT_COLUMNS:
         e = np.concatenate(err[o]) if err[o] else np.empty(0)
         out[f"e_{o}"] = float(e.mean()) if e.size else float("nan")
     duration = max(n_scored * dt_s, dt_s)
@@ -228,7 +228,7 @@ def cycle_score(stats: dict, ff_stats: dict, cfg: CycleObjectiveConfig,
                e_o / (error_max_ratio * e_o(ff only)) - 1 per output with a finite ratio);
     ref: ``travel_ref`` (the causal limit's window stats, `travel_reference`) or ff only's."""
     ratios = []
-    for o, _, _ in OUTPUTS:
+    for o, _, _ in OUTPUT_COLUMNS:
         e, e_ff = stats[f"e_{o}"], ff_stats[f"e_{o}"]
         if np.isfinite(e) and np.isfinite(e_ff):
             ratios.append(e / max(e_ff, 1e-6))

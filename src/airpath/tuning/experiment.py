@@ -38,7 +38,8 @@ from airpath.tuning.response import DesiredResponse
 from airpath.tuning.search import TuningResult, tune_weights
 from airpath.tuning.stability import UnstableLoop, closed_loop_radius, stability_margin
 
-CASES = ("rise", "fall")
+# The fuel steps up and down (airpath.study.CASES are the plant cases I and II).
+STEP_DIRECTIONS = ("rise", "fall")
 # The order of the searched values in the optimiser's vector (and of the weights' columns): fixed
 # here, never the config's key order, so the same values in any order tune alike.
 MPC_SEARCH_NAMES = ("q_p_im", "x_egr_priority", "r_egr", "r_vgt")

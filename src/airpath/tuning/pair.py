@@ -24,7 +24,7 @@ from airpath.mpc import MPCConfig
 from airpath.regions import OperatingPoint, RegionTable, region_at, representative_points
 from airpath.tuning.cycle_score import CycleObjectiveConfig
 from airpath.tuning.experiment import (
-    CASES,
+    STEP_DIRECTIONS,
     limits_at,
     prepare_cycle_windows,
     search_order,
@@ -187,7 +187,7 @@ def result_row(model: str, region: int, result: TuningResult,
     if isinstance(metrics, Evaluation):
         metrics, cycle = metrics.steps, metrics.cycle
     for o in OUTPUTS:
-        for case in CASES:
+        for case in STEP_DIRECTIONS:
             ms = [p[o][case] for p in metrics if case in p[o]] if isinstance(
                 metrics, list) else []
             valid = [m for m in ms if m.valid]
@@ -217,7 +217,7 @@ def limit_columns(limits: pd.DataFrame | None, points: list[OperatingPoint]) -> 
     largest limit t90 over the representative points (NaN without a step there)."""
     row = {}
     for o in OUTPUTS:
-        for case in CASES:
+        for case in STEP_DIRECTIONS:
             vals = []
             if limits is not None and not limits.empty:
                 for pt in points:
@@ -245,7 +245,7 @@ def empty_region_row(model: str, region: int, start: dict[str, float]) -> dict:
     metrics, not tuned (same columns and types as result_row)."""
     row = {"model": model, "region": int(region), **start}
     for o in OUTPUTS:
-        for case in CASES:
+        for case in STEP_DIRECTIONS:
             for key in (f"t90_{o}_{case}_s", f"overshoot_{o}_{case}_pct", f"sse_{o}_{case}_pct"):
                 row[key] = np.nan
     row.update(spec_met=False, meets_spec_or_limit=False, objective=np.nan,
