@@ -7,7 +7,7 @@ a Riccati recursion on the state s = [xi; u_{j-1}] (n_xi + 2) run back from the 
 with a bound: after it the cost-to-go is the terminal DARE's, xi' P xi. The plan is then
 checked against the QP itself (its scaled P, A, q, bounds): the inputs left free within their
 bounds, no soft state bound crossed, and the duals of the active bounds, found by
-substitution as in `kernels.exact_duals`, of the right sign. A primal-dual active-set update
+substitution (`kernels.equality_duals`), of the right sign. A primal-dual active-set update
 (free inputs past a bound are added, bounds with a wrong-signed dual dropped) repeats this a
 few times; a plan that passes is the QP's unique optimum (a convex QP's KKT point), one that
 does not leaves the step to OSQP.
