@@ -270,4 +270,5 @@ def test_the_config_check_names_the_section(config, root):
     check_config(config, source="config.yaml", base_dir=root)
     with pytest.raises(InputError) as exc:
         check_config(bad, source="config.yaml", base_dir=root)
-    assert exc.value.field == "resolve_s" and "closed_loop.cycle_limits" in exc.value.source
+    assert exc.value.field == "closed_loop.cycle_limits.resolve_s"
+    assert exc.value.source == "config.yaml"

@@ -4,8 +4,10 @@ The workflow first calls ``check_finite`` (no NaN or infinity anywhere: YAML wri
 ``.nan`` / ``.inf`` and JSON Schema's numeric keywords let NaN through every range and infinity
 through every open-ended one), then validates the config against
 ``workflow/schemas/config.schema.yaml`` (types, ranges, unknown keys) and then calls
-``check_config``, so a bad value stops the run before any job starts, with a message naming the
-field.
+``check_config``: the relations between fields, then every spec the jobs build from the config
+(``config_specs``), so a bad value stops the run before any job starts, with a message naming
+the field as its dotted config path (``tests/test_config_fields.py`` feeds each field a bad
+value).
 """
 
 from __future__ import annotations
@@ -53,8 +55,9 @@ def check_finite(config: dict, source: str = "config") -> None:
         raise InputError(source, field, f"a finite number{more}", value)
 
 
-def check_config(config: dict, source: str = "config", base_dir: str | Path = ".") -> None:
-    """Raise InputError on the first inconsistent value (field named as a dotted path)."""
+def check_config(config: dict, source: str = "config", base_dir: str | Path = ".") -> dict:
+    """Raise InputError on the first inconsistent value (field named as a dotted path), then
+    build every spec the jobs build from the config (``config_specs``) and return them."""
     check_finite(config, source)
     base = Path(base_dir)
     grid = config["grid"]
@@ -139,35 +142,15 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
     if mpc.get("preview_s", 0) != 0:
         raise InputError(source, "mpc.preview_s", "0: the study's MPCs are causal (the preview "
                          "row mpc_A_preview takes closed_loop.preview_s)", mpc["preview_s"])
-    from airpath.mpc import MPCConfig
-
-    # The preview row's MPC config: its look-ahead within the horizon, in whole periods.
-    try:
-        MPCConfig.from_dict({**mpc, "dt_s": config["numerics"]["dt_control_s"],
-                             "preview_s": cl["preview_s"]})
-    except InputError as exc:
-        if exc.field != "preview_s":
-            raise
-        raise InputError(source, "closed_loop.preview_s", exc.expected, exc.got) from None
     tip = cl["tip_in_out"]
     if not f_lo <= tip["fuel_low_mm3"] < tip["fuel_high_mm3"] <= f_hi:
         raise InputError(source, "closed_loop.tip_in_out.fuel_low_mm3/fuel_high_mm3",
                          f"fuel_low < fuel_high inside the grid's [{f_lo:g}, {f_hi:g}] mm^3",
                          (tip["fuel_low_mm3"], tip["fuel_high_mm3"]))
-    from airpath.tuning.cycle_limits import CycleLimitSettings
-
-    limits = CycleLimitSettings.from_config(cl["cycle_limits"],
-                                            source=f"{source}: closed_loop.cycle_limits")
-    limits.check_period(config["numerics"]["dt_control_s"],
-                        source=f"{source}: closed_loop.cycle_limits")
     tc = config["tuning"]["cycle"]
     if tc["cycle"] not in config["cycles"]:
         raise InputError(source, "tuning.cycle.cycle", f"the name of a configured cycle "
                          f"({sorted(config['cycles'])})", tc["cycle"])
-    from airpath.tuning.cycle_score import CycleObjectiveConfig
-
-    # Raises if the calibration's segment overlaps the evaluation window.
-    CycleObjectiveConfig.from_config(tc, cl["window_s"], source=f"{source}: tuning.cycle")
     plant = config.get("plant") or {}
     if plant.get("kind", "builtin") == "fmu":
         if "fmu" not in plant:
@@ -181,7 +164,177 @@ def check_config(config: dict, source: str = "config", base_dir: str | Path = ".
         if cyc_name not in config["cycles"]:
             raise InputError(source, "robustness.cycles", f"names of configured cycles "
                              f"({sorted(config['cycles'])})", cyc_name)
+    rw = config["robustness"].get("window_s")
+    if rw is not None and rw[0] >= rw[1]:
+        raise InputError(source, "robustness.window_s", "[start, end] with start < end", rw)
     for name, cyc in config["cycles"].items():
         if not (base / cyc["file"]).is_file():
             raise InputError(source, f"cycles.{name}.file", "an existing cycle table",
                              cyc["file"])
+    return config_specs(config, source, base)
+
+
+# EngineParams fields -> the config field they are built from (airpath.engine.params.build_params);
+# the others are the published set's own values (engine.parameters_file).
+_ENGINE_FIELDS = {
+    "UA_e": "engine.thermal.UA_e_W_per_K", "UA_o": "engine.thermal.UA_o_W_per_K",
+    "C_e": "engine.thermal.C_e_J_per_K", "T_cool": "engine.thermal.T_cool_K",
+    "beta_cyl": "engine.thermal.beta", "R_cyl": "engine.thermal.R_cyl_K_per_W",
+    "g_cyl": "engine.thermal.g_cyl", "tau_cyl": "engine.thermal.tau_cyl_s",
+    "fuel_density": "engine.fuel_density_mg_per_mm3", "n_cyl": "engine.n_cyl",
+    **dict.fromkeys(("V_im", "V_em", "V_d"), "engine.displacement_l"),
+    "piston_speed_scale": "engine.displacement_l/engine.n_cyl",
+    **dict.fromkeys(("A_egrmax", "A_vgtmax", "R_t", "R_c", "W_copt", "J_t", "c_m_band", "w_tlin"),
+                    "engine.displacement_l/engine.rated_speed_rpm"),
+    "displacement_l/rated_speed_rpm/n_cyl":
+        "engine.displacement_l/engine.rated_speed_rpm/engine.n_cyl",
+    "turbine_efficiency": "engine.turbine_efficiency",
+}
+
+
+def _dotted(prefix: str, field: str) -> str:
+    """``prefix.field``; a spec's joint field ``a/b`` becomes ``prefix.a/prefix.b``."""
+    return "/".join(f"{prefix}.{f}" for f in field.split("/"))
+
+
+def _build(source: str, build, path):
+    """``build()``; its InputError re-raised with ``source`` and the field as the dotted config
+    path ``path(exc)`` (a prefix string: ``prefix.field``)."""
+    try:
+        return build()
+    except InputError as exc:
+        field = _dotted(path, exc.field) if isinstance(path, str) else path(exc)
+        raise InputError(source, field, exc.expected, exc.got) from None
+
+
+def _mpc_path(preview_field: str):
+    """The config path of an MPCConfig field (its preview_s is ``preview_field``)."""
+    def path(exc: InputError) -> str:
+        if exc.field == "dt_s":
+            return "numerics.dt_control_s"
+        if exc.field == "preview_s":
+            return preview_field
+        for sub in ("estimator", "feedforward"):
+            if exc.source.endswith(f"mpc.{sub}"):
+                return _dotted(f"mpc.{sub}", exc.field)
+        return _dotted("mpc", exc.field)
+    return path
+
+
+def _engine_path(exc: InputError) -> str:
+    """The config path of a field of params_from_config's InputError."""
+    if exc.source.endswith(".overrides"):
+        return f"engine.overrides.{exc.field}"
+    return _ENGINE_FIELDS.get(exc.field, f"engine.parameters_file ({exc.field})")
+
+
+def _powers(source: str, where: str, log10: dict) -> dict:
+    """{name: 10 ** value} of a search's log10 values; InputError (field ``where`` formatted
+    with the name) where that is not a finite number > 0."""
+    out = {}
+    for name, v in log10.items():
+        try:
+            out[name] = 10.0 ** v
+        except OverflowError:
+            out[name] = math.inf
+        if not 0 < out[name] < math.inf:
+            raise InputError(source, where.format(name), "a log10 value whose power of ten is a "
+                             "finite number > 0", v)
+    return out
+
+
+def config_specs(config: dict, source: str = "config", base_dir: str | Path = ".") -> dict:
+    """Every spec the jobs build from the (schema-valid) config, by name, built as the jobs
+    build them; a value a spec rejects raises InputError(source, dotted config path, ...)."""
+    from airpath.control.pi import PIGains
+    from airpath.engine.maps import SetpointSpec
+    from airpath.ident.experiments import ExcitationSpec
+    from airpath.ident.point import IdentConfig
+    from airpath.mpc import MPCConfig
+    from airpath.regions import RegionThresholds
+    from airpath.robustness import RobustnessSpec
+    from airpath.study import CONTROLLERS, CYCLE_LIMITS
+    from airpath.tuning.cycle_limits import CycleLimitSettings, limit_spec
+    from airpath.tuning.cycle_score import CycleObjectiveConfig
+    from airpath.tuning.experiment import (
+        StepExperiment,
+        desired_responses,
+        mpc_weights,
+        tuning_spec,
+    )
+    from airpath.tuning.limits import LimitSettings
+
+    tun, cl, num = config["tuning"], config["closed_loop"], config["numerics"]
+    dt = num["dt_control_s"]
+    specs: dict = {}
+    if (config.get("plant") or {}).get("kind", "builtin") == "builtin":
+        from airpath.engine.params import params_from_config
+
+        # an FMU plant's jobs never build the built-in engine (airpath.engines)
+        specs["engine"] = _build(source, lambda: params_from_config(config["engine"], base_dir),
+                                 _engine_path)
+    specs["setpoints"] = _build(source, lambda: SetpointSpec(**config["setpoints"]), "setpoints")
+    specs["excitation"] = _build(source, lambda: ExcitationSpec(**config["excitation"]),
+                                 "excitation")
+    specs["ident"] = _build(source, lambda: IdentConfig.from_mapping(config["ident"]), "ident")
+    # the MPC of every controller, as common.smk's mpc_params gives it to the jobs
+    for name, ctl in CONTROLLERS.items():
+        if ctl.family != "mpc":
+            continue
+        d = {**config["mpc"], "dt_s": dt}
+        if not ctl.fuel_disturbance:
+            d["fuel_disturbance"] = False
+        if ctl.preview:
+            d["preview_s"] = cl["preview_s"]
+        preview_field = "closed_loop.preview_s" if ctl.preview else "mpc.preview_s"
+        specs[f"mpc:{name}"] = _build(source, lambda d=d: MPCConfig.from_dict(d),
+                                      _mpc_path(preview_field))
+    specs["regions"] = _build(source, lambda: RegionThresholds.from_mapping(tun["regions"]),
+                              "tuning.regions")
+    desired = {}
+    for out, resp in tun["desired"].items():
+        desired.update(_build(source, lambda o=out, r=resp: desired_responses({o: r}, dt),
+                              lambda exc, o=out: ("numerics.dt_control_s" if exc.field == "dt_s"
+                                                  else f"tuning.desired.{o}.{exc.field}")))
+    specs["desired"] = desired
+    specs["tuning_spec"] = _build(source, lambda: tuning_spec(tun),
+                                  lambda exc: ("tuning.spec" if exc.field == "outputs"
+                                               else _dotted("tuning.spec", exc.field)))
+    specs["step_experiment"] = _build(
+        source, lambda: StepExperiment(tun["fuel_step_mm3"], tun["t_before_s"],
+                                       tun["t_after_s"]), "tuning")
+    specs["response_limits"] = _build(source, lambda: LimitSettings.from_dict(tun["limits"]),
+                                      "tuning.limits")
+    # the calibration's candidates at the searches' start values and their bounds' corners
+    for key, make in (("search", lambda v: mpc_weights(v, tun["x_egr_scale"],
+                                                       tun["p_im_scale_bar"])),
+                      ("pi", lambda v: PIGains(**v))):
+        start, bounds = tun[key]["start_log10"], tun[key]["bounds_log10"]
+        corners = [(f"tuning.{key}.start_log10.{{}}", start)] + [
+            (f"tuning.{key}.bounds_log10.{{}}[{j}]", {n: b[j] for n, b in bounds.items()})
+            for j in (0, 1)]
+        for i, (where, log10) in enumerate(corners):
+            values = _powers(source, where, log10)
+            built = _build(source, lambda m=make, v=values: m(v),
+                           # q_x_egr = q_p_im * x_egr_priority * x_egr_scale^2
+                           lambda exc, w=where: w.format(
+                               {"q_x_egr": "x_egr_priority"}.get(exc.field, exc.field)))
+            if i == 0:
+                specs[f"start_weights:{key}"] = built
+    limits = _build(source, lambda: CycleLimitSettings.from_config(cl["cycle_limits"]),
+                    "closed_loop.cycle_limits")
+    _build(source, lambda: limits.check_period(dt), "closed_loop.cycle_limits")
+    specs["cycle_limits"] = limits
+    for name in CYCLE_LIMITS:
+        specs[f"cycle_limit:{name}"] = _build(
+            source, lambda n=name: limit_spec(n, limits, tun["p_im_scale_bar"],
+                                              tun["x_egr_scale"]), "tuning")
+    # raises if the calibration's segment overlaps the evaluation window; its window_s is
+    # the relation warm-up plus window inside the segment
+    specs["cycle_objective"] = _build(
+        source, lambda: CycleObjectiveConfig.from_config(tun["cycle"], cl["window_s"]),
+        lambda exc: _dotted("tuning.cycle", {"window_s": "window_s/warm_up_s"}.get(
+            exc.field, exc.field)))
+    specs["robustness"] = _build(source, lambda: RobustnessSpec.from_config(config["robustness"]),
+                                 "robustness")
+    return specs
