@@ -8,38 +8,13 @@ from __future__ import annotations
 
 import copy
 import re
-from pathlib import Path
 
 import jsonschema
 import pytest
-import yaml
+from test_config_validation import FULL, SCHEMA, validation_error
 
-from airpath.config import check_config, check_finite
-from airpath.errors import InputError
-
-ROOT = Path(__file__).resolve().parents[1]
-SCHEMA = yaml.safe_load((ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text())
-FULL = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
 VALIDATOR = jsonschema.Draft202012Validator(SCHEMA)
 DELETE = object()   # a "value" that removes the key
-
-
-def validation_error(config: dict) -> str | None:
-    """The Snakefile's checks in order (check_finite, the schema, check_config): the first
-    message (schema: 'dotted.path: message' of every violation) or None."""
-    try:
-        check_finite(config, source="test.yaml")
-    except InputError as exc:
-        return str(exc)
-    errors = [f"{'.'.join(map(str, e.absolute_path)) or '<top>'}: {e.message}"
-              for e in VALIDATOR.iter_errors(config)]
-    if errors:
-        return "\n".join(errors)
-    try:
-        check_config(config, source="test.yaml", base_dir=ROOT)
-    except InputError as exc:
-        return str(exc)
-    return None
 
 
 def _resolve(node: dict) -> dict:
