@@ -114,6 +114,7 @@ def riccati_plan(A, B, K, P, q_e, r, xi0, u_bar, N, lo, hi, fixed, j_from, Vs, v
         PAc = np.zeros((ns, ns))
         fc = np.zeros(ns)
         PM = np.zeros((ns, 2))
+        G1t = np.zeros((ns, 2))
         free = np.zeros(2, np.int64)
         Pf = np.zeros(ns)
         w = np.zeros(ns)
@@ -172,19 +173,17 @@ def riccati_plan(A, B, K, P, q_e, r, xi0, u_bar, N, lo, hi, fixed, j_from, Vs, v
                     for e in range(nb[c0]):
                         H01 += bv[c0, e] * PM[br[c0, e], 1]
             # the free inputs' gains: w = -H^-1 (G1 s + g1), g1 = PM' fc + Mc' pk
+            if k > 0:   # G1' = Ac' PM
+                _sparse_t_times(cr, cc, cv, t, PM[:, :k], G1t[:, :k])
             for m in range(k):
                 c = free[m]
-                for a in range(ns):   # G1[m, :] = PM[:, m]' Ac = (Pk Ac)[:, m-th Mc]...
-                    w[a] = 0.0
-                for e in range(t):
-                    w[cc[e]] += cv[e] * PM[cr[e], m]
                 g1 = pk[n + c]
                 for e in range(nb[c]):
                     g1 += bv[c, e] * pk[br[c, e]]
                 for a in range(ns):
                     g1 += PM[a, m] * fc[a]
                 for a in range(ns):
-                    Ld[j, c, a] = w[a]   # G1 row m for now
+                    Ld[j, c, a] = G1t[a, m]   # G1 row m for now
                 ld[j, c] = g1
             if k == 1:
                 c0 = free[0]
@@ -209,12 +208,8 @@ def riccati_plan(A, B, K, P, q_e, r, xi0, u_bar, N, lo, hi, fixed, j_from, Vs, v
             # Vs[j] = Q + R_fixed + Ac' Pk Ac + G1' Lw (the free inputs' part, -G1' H^-1 G1)
             for m in range(k):
                 c = free[m]
-                for e in range(ns):
-                    w[e] = 0.0
-                for e in range(t):
-                    w[cc[e]] += cv[e] * PM[cr[e], m]
                 for a in range(ns):
-                    wa = w[a]
+                    wa = G1t[a, m]
                     for b2 in range(ns):
                         V[a, b2] += wa * Ld[j, c, b2]
             for c in range(2):
@@ -229,9 +224,7 @@ def riccati_plan(A, B, K, P, q_e, r, xi0, u_bar, N, lo, hi, fixed, j_from, Vs, v
                     V[b2, a] = m2
             # vs[j] = Ld' R ld + Acl' (Pk fcl + pk), Acl = Ac + Mc Lw, fcl = fc + Mc lw
             for a in range(ns):
-                fclx = fc[a]
-                Pf[a] = 0.0
-                w[a] = fclx
+                w[a] = fc[a]
             for m in range(k):
                 c = free[m]
                 w[n + c] += ld[j, c]

@@ -168,8 +168,6 @@ class RateBasedMPC:
         self._as_L = np.zeros((self.N, 2, nsx))
         self._as_l = np.zeros((self.N, 2))
         self._as_fixed = np.zeros((self.N, 2), dtype=np.int8)
-        self._fixed_prev = np.zeros((self.N, 2), dtype=np.int8)
-        self._prev_active = False
         self._as_valid = False
         self._w = np.zeros(lay.n_w)
         self._xi_w = lay.xi_sources()   # xi_0 = w[_xi_w], then e -= r
@@ -237,7 +235,6 @@ class RateBasedMPC:
         self._plan_age = 0
         self._z_prev = None
         self._yd_prev = None
-        self._prev_active = False
         self._rho_applied = None
         self._zero_counts()
         self._cost_scale = 1.0
@@ -479,12 +476,11 @@ class RateBasedMPC:
                 # is usually the QP's (docs/mpc-active-set-step.md). A set that passes the
                 # QP's KKT check gives its optimum; otherwise OSQP solves the step from the
                 # rollout, as before.
-                if self._prev_active:   # and its Riccati stages are the cached ones
-                    self._fixed[:] = self._fixed_prev
-                else:
+                # (the last step's set, from its input-box duals, matches the cached stages)
+                if self._yd_prev is None or not active_pattern(
+                        self._yd_prev[q.r_u:q.r_xlo], self._fixed):
                     clip_pattern(self._A_xi, self._B_xi, self._K, xi0, u_bar, self.N,
                                  self._su_lo, self._su_hi, sc.su, self._fixed)
-                self._as_valid = self._as_valid and self._auth is None
                 if active_set_solve(
                         self._A_xi, self._B_xi, self._K, self._K0, self._P_xi, self._qe,
                         self._r, xi0, w[0:2] - r_k, u_bar, self.N, sc.sx, sc.su,
@@ -532,8 +528,6 @@ class RateBasedMPC:
         u_k = np.minimum(np.maximum(u_bar + self._plan[0], self._lo), self._hi)
         self._z_prev = z
         self._yd_prev = y
-        yb = y[q.r_u:q.r_xlo]
-        self._prev_active = active_pattern(yb, self._fixed_prev)
         if lay.n_preview > 0:
             self._r_pv_solved[:] = self._r_st[1:]
             self._r_solved = self._r_pv_solved
@@ -551,6 +545,7 @@ class RateBasedMPC:
         np.minimum(np.maximum(u_ff_k - self._auth, self._u_min), self._u_max, out=self._lo)
         np.maximum(np.minimum(u_ff_k + self._auth, self._u_max), self._u_min, out=self._hi)
         su = self.scaling.su
+        self._as_valid = False   # the active-set stages hold another box
         self._su_lo[:] = self._lo / su
         self._su_hi[:] = self._hi / su
         q = self.qp
