@@ -8,7 +8,8 @@ model refresh tolerance, OSQP settings). With --results and a finished calibrati
 (tuning/weights.parquet, tuning/regions.parquet) it is the study's MPC of --model with its
 per-region weights; otherwise one fixed weight set. Last line: JSON with realtime_factor
 (simulated s per wall s; issue 26's target >= 150x), the baseline's and the controller's share
-of the time.
+of the time, and run_digest (the MPC run's columns but the measured times: the same digest
+before and after a change that should only make it faster, docs/mpc-step-kernels.md).
 """
 
 from __future__ import annotations
@@ -24,6 +25,18 @@ import yaml
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _small_study import ROOT, maps_and_lpv  # noqa: E402
+
+
+def run_digest(df) -> str:
+    """SHA-1 of a closed-loop run's columns other than the measured times: equal digests
+    before and after a speed change mean the same run to the last bit."""
+    import hashlib
+
+    import pandas as pd
+
+    cols = [c for c in df.columns if "time" not in c and not c.endswith("_ms")]
+    return hashlib.sha1(pd.util.hash_pandas_object(df[cols], index=False).to_numpy()
+                        .tobytes()).hexdigest()
 
 
 def main() -> None:
@@ -66,6 +79,7 @@ def main() -> None:
             if name == "mpc":
                 fallbacks = int(df.fallback.sum())
                 step_ms = df.solve_time_ms.median()
+                digest = run_digest(df)
     sim_s = len(traj) * 0.02
     mpc_s, ff_s = statistics.median(times["mpc"]), statistics.median(times["ff_only"])
     print(f"600 s WHTC, plant + MPC: median {mpc_s:.2f} s wall -> {sim_s / mpc_s:.0f}x real time "
@@ -77,6 +91,7 @@ def main() -> None:
                       "controller_share_of_time": (mpc_s - ff_s) / mpc_s,
                       "lpv": args.results or "in-process 3x3 study", "model": args.model,
                       "weights": "study's per region" if tuned else "fixed",
+                      "run_digest": digest,
                       "repeats": args.repeats}))
 
 

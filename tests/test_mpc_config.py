@@ -29,6 +29,23 @@ def test_the_schema_and_the_spec_hold_the_same_fields():
         assert set(props[key]["properties"]) == {f.name for f in fields(spec)}
 
 
+def test_the_defaults_are_the_study_config():
+    """MPCConfig's defaults (with its estimator's and feed-forward's) are config.yaml's `mpc`
+    section: a default lives in the dataclass, and the study's config does not drift from it
+    (it had: x_max 3.6 against 3.5, model_refresh_tol 0 against 0.1)."""
+    from dataclasses import fields
+    from pathlib import Path
+
+    import yaml
+
+    section = yaml.safe_load((Path(__file__).parents[1] / "config" / "config.yaml")
+                             .read_text())["mpc"]
+    study, default = MPCConfig.from_dict(dict(section), source="config.yaml: mpc"), MPCConfig()
+    differ = [f.name for f in fields(MPCConfig) if getattr(study, f.name) != getattr(default,
+                                                                                     f.name)]
+    assert differ == []
+
+
 def test_defaults_are_the_study_horizon_and_period():
     cfg = MPCConfig()
     assert cfg.horizon == 50

@@ -81,14 +81,16 @@ def test_preview_off_is_bit_identical_to_the_controller_before_preview(models):
     2e-10 %.) With the active-set step (the default) the 50 constrained steps take no OSQP
     call and their moves are OSQP's within 1e-9 %."""
     lpv, plant = models
-    mpc = RateBasedMPC(lpv, MPCConfig(active_set_iterations=0), W)
+    # the settings the digest was taken with (before MPCConfig's defaults became config.yaml's)
+    then = {"x_max": (3.6, 0.5), "model_refresh_tol": 0.0}
+    mpc = RateBasedMPC(lpv, MPCConfig(active_set_iterations=0, **then), W)
     assert mpc.preview_steps == 0 and mpc.layout.n_preview == 0
     u, its, _ = short_run(mpc, plant)
     assert its.tolist() == [0] * 70 + [15] * 50
     assert u[-1, 1].hex() == "0x1.c5e81e9a90d05p+5"
     assert hashlib.sha256(np.ascontiguousarray(u).tobytes()).hexdigest() == \
         "2b85f4aff1fb2d80ecedae538aeeb085da865a4f6844efba60927b23b64f041f"
-    mpc = RateBasedMPC(lpv, MPCConfig(), W)
+    mpc = RateBasedMPC(lpv, MPCConfig(**then), W)
     u_as, its_as, diags = short_run(mpc, plant)
     assert its_as.tolist() == [0] * 120 and mpc.active_set == 50 and mpc.lqr_exact == 70
     assert all(d.n_active_input_bounds > 0 for d in diags[70:])

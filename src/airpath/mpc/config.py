@@ -155,13 +155,13 @@ class MPCConfig:
     horizon: int = 50
     dt_s: float = 0.02
     x_min: tuple[float, float] = (0.9, 0.0)
-    x_max: tuple[float, float] = (3.6, 0.5)
+    x_max: tuple[float, float] = (3.5, 0.5)
     u_min: tuple[float, float] = (0.0, 0.0)
     u_max: tuple[float, float] = (100.0, 100.0)
     slack_weight: float | tuple[float, float] = 1e4
     slack_linear_weight: float = 0.0
     osqp: dict = field(default_factory=dict)
-    model_refresh_tol: float = 0.0
+    model_refresh_tol: float = 0.1
     warm_start: str = "lqr"
     accept_inaccurate: bool = False
     active_tol: float = 1e-3

@@ -23,22 +23,20 @@ from airpath.mpc.config import MPCConfig, MPCWeights
 from airpath.mpc.estimator import input_term, kf_correct, kf_predict, transition
 from airpath.mpc.kernels import (
     affine_into,
-    exact_duals,
     fill_rhs,
     interp_model,
     known_values,
     lqr_rollout,
     preview_moves,
-    read_solution,
     reference_stages,
     refresh_values,
     shift_history,
-    shift_state_bounds,
     stage_state_bounds,
 )
 from airpath.mpc.layout import RateLayout
 from airpath.mpc.qp import qp_structure
 from airpath.mpc.solver import OSQPHotPath
+from airpath.mpc.step_kernels import finish_step, plan_start
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 _RESCALE_LOG = math.log(4.0)   # re-scale the cost when it is off by more than this factor
@@ -156,6 +154,13 @@ class RateBasedMPC:
         self._zeros_n = np.zeros(q.n)
         self._zeros_m = np.zeros(q.m)
         self._z_ws = np.zeros(q.n)
+        self._z_buf = (np.zeros(q.n), np.zeros(q.n))   # the kept solutions (finish_step)
+        self._y_buf = (np.zeros(q.m), np.zeros(q.m))
+        self._sx_lo = np.zeros((1, 2))   # plan_start's bounds on x - r_k, xi_0, x_0 - r_k
+        self._sx_hi = np.zeros((1, 2))
+        self._xi0 = np.zeros(lay.n_xi)
+        self._e0 = np.zeros(2)
+        self._kalman = cfg.estimator.kind == "kalman"
         self._z_as = np.zeros(q.n)
         self._y_as = np.zeros(q.m)
         self._fixed = np.zeros((self.N, 2), dtype=np.int8)
@@ -418,11 +423,11 @@ class RateBasedMPC:
                     refreshed = True
                 else:   # keep the last good model and terminal cost
                     self.dare_failures += 1
-            w = self._known_values(r_k, u_bar, df0)
-            fill_rhs(self._phi, *q.rhs_map, w, q.n_eq, self._lin_sx, q.ie, self._q, self._l,
-                     self._u)
-            ff = self._ff_none
             if lay.n_preview > 0:   # bounds on x_j - r_j per stage
+                w = self._known_values(r_k, u_bar, df0)
+                fill_rhs(self._phi, *q.rhs_map, w, q.n_eq, self._lin_sx, q.ie, self._q,
+                         self._l, self._u)
+                ff = self._ff_none
                 stage_state_bounds(q.x_min_scaled, q.x_max_scaled, self._r_st, sc.sx, self.N,
                                    q.r_xlo, q.r_xhi, self._l, self._u, self._big, self._z_lo,
                                    self._z_hi)
@@ -432,19 +437,25 @@ class RateBasedMPC:
                                   self._r, self._off, self.N, self._s_pv, self._t_pv,
                                   self._ff)
                     ff = self._ff
-            else:
-                shift_state_bounds(q.x_min_scaled, q.x_max_scaled, r_k, sc.sx, self.N,
-                                   q.r_xlo, q.r_xhi, self._l, self._u, self._big)
-                sx_lo = (q.x_min_scaled - r_k / sc.sx).reshape(1, 2)
-                sx_hi = (q.x_max_scaled - r_k / sc.sx).reshape(1, 2)
-            xi0 = w[self._xi_w]
-            xi0[self.layout.i_e:] -= r_k
-            exact, cost = lqr_rollout(self._A_xi, self._B_xi, self._K, self._K0, self._P_xi,
-                                      self._qe, self._r, self._mu, xi0, w[0:2] - r_k, u_bar,
-                                      self.N, sc.sx, sc.su, self._su_lo, self._su_hi, sx_lo,
-                                      sx_hi, q.ix, q.iu, q.iv, q.ie,
-                                      self._phi[q.phi_sv:q.phi_sv + 2], ff, self._off,
-                                      self._z_ws)
+                xi0 = w[self._xi_w]
+                xi0[self.layout.i_e:] -= r_k
+                e0 = w[0:2] - r_k
+                exact, cost = lqr_rollout(self._A_xi, self._B_xi, self._K, self._K0,
+                                          self._P_xi, self._qe, self._r, self._mu, xi0, e0,
+                                          u_bar, self.N, sc.sx, sc.su, self._su_lo,
+                                          self._su_hi, sx_lo, sx_hi, q.ix, q.iu, q.iv, q.ie,
+                                          self._phi[q.phi_sv:q.phi_sv + 2], ff, self._off,
+                                          self._z_ws)
+            else:   # one compiled call: the QP's values and the saturated LQR plan
+                sx_lo, sx_hi, xi0, e0 = self._sx_lo, self._sx_hi, self._xi0, self._e0
+                exact, cost = plan_start(
+                    self._eta, r_k, u_bar, self._du_hist, self._df_hist, df0, lay.na, lay.L[0],
+                    lay.L[1], lay.L_f, self._w, self._phi, *q.rhs_map, q.n_eq, self._lin_sx,
+                    q.ie, self._q, self._l, self._u, q.x_min_scaled, q.x_max_scaled, sc.sx,
+                    self.N, q.r_xlo, q.r_xhi, self._big, sx_lo, sx_hi, self._xi_w, lay.i_e,
+                    xi0, e0, self._A_xi, self._B_xi, self._K, self._K0, self._P_xi, self._qe,
+                    self._r, self._mu, sc.su, self._su_lo, self._su_hi, q.ix, q.iu, q.iv,
+                    q.phi_sv, self._ff_none, self._off, self._z_ws)
             # The cost is scaled by the saturated plan's cost (an upper bound of the optimum),
             # so the duals of active bounds are O(1) for ADMM whatever the weights and the
             # distance to the target (docs/mpc-qp-conditioning.md).
@@ -455,22 +466,20 @@ class RateBasedMPC:
                 self._cost_scale = c_new
                 affine_into(*q.P_map, self._psi * c_new, self._Px)
                 self._solver.update_mat(self._Px, self._Ax)
-            self._q[q.ie:] = self._lin_sx * self._cost_scale
             mode = self.cfg.warm_start
-            solved = False
+            solved = duals = False
             if mode == "lqr" and exact:
                 # The feasible LQR rollout is the QP's optimum and its duals follow by
-                # substitution: OSQP would stop at its first check on this very point
-                # (docs/mpc-exact-step.md), so it is not called.
+                # substitution (finish_step): OSQP would stop at its first check on this very
+                # point (docs/mpc-exact-step.md), so it is not called.
                 self.lqr_exact += 1
-                exact_duals(self._Px, q.P_indices, q.P_indptr, self._Ax, q.A_indices,
-                            q.A_indptr, self._z_ws, self._q, q.ix, q.iu, q.iv, q.ie, q.r_dyn,
-                            q.r_def, self._y_ws)
-                z, y = self._z_ws.copy(), self._y_ws.copy()
-                solved = True
-            elif (mode == "lqr" and self._as_iter > 0 and lay.n_preview == 0
-                  and math.isfinite(cost) and self._z_ws[q.ie] <= 0.0
-                  and self._z_ws[q.ie + 1] <= 0.0):
+                z, y = self._z_ws, self._y_ws
+                solved = duals = True
+            else:
+                self._q[q.ie:] = self._lin_sx * self._cost_scale
+            if (not solved and mode == "lqr" and self._as_iter > 0 and lay.n_preview == 0
+                    and math.isfinite(cost) and self._z_ws[q.ie] <= 0.0
+                    and self._z_ws[q.ie + 1] <= 0.0):
                 # The rollout clipped an input and crossed no state bound: the last step's
                 # active set (else the rollout's clips), corrected by a few active-set solves,
                 # is usually the QP's (docs/mpc-active-set-step.md). A set that passes the
@@ -483,7 +492,7 @@ class RateBasedMPC:
                                  self._su_lo, self._su_hi, sc.su, self._fixed)
                 if active_set_solve(
                         self._A_xi, self._B_xi, self._K, self._K0, self._P_xi, self._qe,
-                        self._r, xi0, w[0:2] - r_k, u_bar, self.N, sc.sx, sc.su,
+                        self._r, xi0, e0, u_bar, self.N, sc.sx, sc.su,
                         self._phi[q.phi_sv:q.phi_sv + 2], self._su_lo, self._su_hi, sx_lo[0],
                         sx_hi[0], self._Px, q.P_indices, q.P_indptr, self._Ax, q.A_indices,
                         q.A_indptr, self._q, self._l, q.ix, q.iu, q.iv, q.ie, q.r_dyn,
@@ -491,7 +500,7 @@ class RateBasedMPC:
                         self._as_fixed, self._as_V, self._as_v, self._as_L, self._as_l,
                         self._z_as, self._y_as) > 0:
                     self.active_set += 1
-                    z, y = self._z_as.copy(), self._y_as.copy()
+                    z, y = self._z_as, self._y_as
                     solved = True
                 self._as_valid = True   # its stages hold this step's model and bounds
             if solved:
@@ -516,25 +525,35 @@ class RateBasedMPC:
         ok = status_val == _SOLVED or (self.cfg.accept_inaccurate
                                        and status_val == _SOLVED_INACCURATE)
         if ok:
-            ok, n_u, n_x = read_solution(
-                z, self.N, q.iu, q.ie, sc.su, sc.sx, u_bar, self._su_lo, self._su_hi,
-                sx_lo, sx_hi, self.cfg.active_tol, self._plan_new, self._eps)
+            # The kept solution goes to the buffer the last step's is not in (its duals are
+            # the next warm start); the QP enforces the bounds to its tolerance, the clip of
+            # u_k makes them exact.
+            z_out = self._z_buf[1] if self._z_prev is self._z_buf[0] else self._z_buf[0]
+            y_out = self._y_buf[1] if self._yd_prev is self._y_buf[0] else self._y_buf[0]
+            u_k = np.empty(2)
+            ok, n_u, n_x = finish_step(
+                duals, z, y, z_out, y_out, self._Px, q.P_indices, q.P_indptr, self._Ax,
+                q.A_indices, q.A_indptr, self._q, self._lin_sx, self._cost_scale, q.ix, q.iu,
+                q.iv, q.ie, q.r_dyn, q.r_def, self.N, sc.su, sc.sx, u_bar, self._su_lo,
+                self._su_hi, sx_lo, sx_hi, self.cfg.active_tol, self._plan_new, self._eps,
+                self._lo, self._hi, u_k, self._du_hist, self._df_hist, df0, self._kalman,
+                self._eta, self._P_eta, self._phi, lay.na, self._reg_q, self._reg_l, self._q_w)
         if not ok:
             return self._fallback(t0, u_bar, status, status_val, iters, refreshed, x_k, u_ff_k,
                                   df0, osqp_s)
         self._plan, self._plan_new = self._plan_new, self._plan
         self._plan_age = 0
-        # The QP enforces the bounds to its tolerance; the clip makes them exact.
-        u_k = np.minimum(np.maximum(u_bar + self._plan[0], self._lo), self._hi)
-        self._z_prev = z
-        self._yd_prev = y
+        self._z_prev = z_out
+        self._yd_prev = y_out
         if lay.n_preview > 0:
             self._r_pv_solved[:] = self._r_st[1:]
             self._r_solved = self._r_pv_solved
         else:
             self._r_solved = r_k
         self._c_solved = self._cost_scale
-        self._remember(u_k, u_bar, u_ff_k, df0, x_k)
+        self._u_prev = u_k   # finish_step shifted the registers and predicted eta
+        self._uff_prev = u_ff_k
+        self._x_prev = x_k
         dt = (time.perf_counter() - t0) * 1e3
         return u_k.copy(), StepDiagnostics(dt, iters, status, status_val, True, self._eps.copy(),
                                            n_u, n_x, False, refreshed, osqp_s * 1e3)

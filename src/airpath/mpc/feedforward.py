@@ -47,11 +47,11 @@ class FeedforwardConfig:
     u - u_ss; reference: the outputs whose feedback reference is the model loop's response."""
 
     kind: str = "static"
-    q_p_im: float = 3000.0
+    q_p_im: float = 10000.0
     q_x_egr: float = 1000.0
-    r_egr: float = 0.01
+    r_egr: float = 1.0
     r_vgt: float = 0.01
-    reference: tuple[str, ...] = ("p_im",)
+    reference: tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.kind not in KINDS:
