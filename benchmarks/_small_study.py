@@ -16,10 +16,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def engine():
-    from airpath.engine.params import params_from_config
+    from airpath.engine.params import EngineParams
 
     cfg = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
-    return params_from_config(cfg["engine"], base_dir=ROOT), cfg
+    return EngineParams.from_config(cfg["engine"], base_dir=ROOT), cfg
 
 
 def study_artefacts(results: str | Path):
@@ -52,7 +52,8 @@ def maps_and_lpv(results: str | None, model: str = "B"):
                                   structure=MPCConfig().structure)
         return params, OperatingMaps(steady), lpv, steady
     steady = build_setpoint_maps(params, np.array([800.0, 1600.0, 2400.0]),
-                                 np.array([10.0, 50.0, 90.0]), SetpointSpec(**cfg["setpoints"]))
+                                 np.array([10.0, 50.0, 90.0]),
+                                 SetpointSpec.from_config(cfg["setpoints"]))
     data = run_excitation(params, steady, ExcitationSpec(duration_s=20.0), transient=True,
                           experiments=("egr_vgt",), dt_s=0.02, substeps=4)
     rows = identify_grid(data, steady, "B", IdentConfig())

@@ -54,7 +54,7 @@ def main() -> None:
     from airpath.mpc import MPCConfig, MPCWeights
     from airpath.regions import RegionTable
 
-    cfg = MPCConfig.from_dict(dict(yaml.safe_load((ROOT / "config/config.yaml").read_text())
+    cfg = MPCConfig.from_config(dict(yaml.safe_load((ROOT / "config/config.yaml").read_text())
                                    ["mpc"]), source="config.yaml: mpc")
     params, maps, lpv, _ = maps_and_lpv(args.results, args.model)
     tuned = args.results and (ROOT / args.results / "tuning/weights.parquet").exists()

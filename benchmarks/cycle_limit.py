@@ -27,7 +27,7 @@ import yaml
 from scipy.optimize import least_squares
 
 from airpath.engine.model import OUT
-from airpath.engine.params import params_from_config
+from airpath.engine.params import EngineParams
 from airpath.engine.simulate import Plant
 from airpath.engine.steady_state import equilibrium
 from airpath.engine.torque import cycle_window
@@ -48,7 +48,7 @@ def main() -> None:
     a = ap.parse_args()
     numba.set_num_threads(1)
     cfg = yaml.safe_load(Path(a.config).read_text())
-    params = params_from_config(cfg["engine"])
+    params = EngineParams.from_config(cfg["engine"])
     dt = float(cfg["numerics"]["dt_control_s"])
     traj = cycle_window(read_parquet(f"{a.results}/cycles/whtc.parquet"), a.window)
     sp, fu = traj.speed_rpm.to_numpy(), traj.fuel_mm3.to_numpy()

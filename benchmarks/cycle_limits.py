@@ -35,13 +35,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def setup(args):
-    from airpath.engine.params import params_from_config
+    from airpath.engine.params import EngineParams
     from airpath.engine.torque import cycle_window
     from airpath.io import read_parquet
     from airpath.tuning.cycle_limits import CycleLimitSettings, limit_spec
 
     cfg = yaml.safe_load((ROOT / args.config).read_text())
-    params = params_from_config(cfg["engine"], base_dir=ROOT)
+    params = EngineParams.from_config(cfg["engine"], base_dir=ROOT)
     traj = read_parquet(Path(args.results) / "cycles" / "whtc.parquet")
     settings = CycleLimitSettings.from_config(cfg["closed_loop"]["cycle_limits"])
     spec = limit_spec("causal", settings, cfg["tuning"]["p_im_scale_bar"],

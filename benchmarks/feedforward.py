@@ -89,7 +89,7 @@ def main() -> None:
         w = mpc_weights({"x_egr_priority": prio, "r_egr": r_egr, "r_vgt": r_vgt},
                         cfg["tuning"]["x_egr_scale"], cfg["tuning"]["p_im_scale_bar"])
         for name, ff in variants.items():
-            c = MPCConfig.from_dict({**mpc_cfg, "feedforward": ff})
+            c = MPCConfig.from_config({**mpc_cfg, "feedforward": ff})
             row(f"{name}, weights {spec}",
                 lambda c=c, w=w: RegionScheduledMPC("mpc", lpv, c, {1: w}))
 

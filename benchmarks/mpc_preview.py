@@ -31,7 +31,7 @@ def main() -> None:
     args = ap.parse_args()
     from airpath.closed_loop import run_closed_loop
     from airpath.control.factory import controller_from_tables
-    from airpath.engine.params import params_from_config
+    from airpath.engine.params import EngineParams
     from airpath.engine.torque import cycle_window
     from airpath.io import read_parquet
     from airpath.metrics import actuator_travel, tracking_errors
@@ -39,7 +39,7 @@ def main() -> None:
     cfg = yaml.safe_load(Path(args.config).read_text())
     res = Path(args.results)
     dt, sub = cfg["numerics"]["dt_control_s"], cfg["numerics"]["substeps"]
-    params = params_from_config(cfg["engine"])
+    params = EngineParams.from_config(cfg["engine"])
     traj = cycle_window(read_parquet(res / "cycles/whtc.parquet"), list(args.window))
     tables = {"lpv": read_parquet(res / "lpv/model_A.parquet"),
               "weights": read_parquet(res / "tuning/weights.parquet"),

@@ -5,7 +5,7 @@
                                   [--noise] [--seed 0] [--only-main] [--against-osqp]
                                   [--osqp KEY=VALUE ...]
 
-The controller is configured as the study runs it: MPCConfig.from_dict(config.yaml's `mpc`
+The controller is configured as the study runs it: MPCConfig.from_config(config.yaml's `mpc`
 section) (structure `delayed`, Kalman estimate, Model C's fuel as a measured disturbance, the
 real-time OSQP defaults, the dynamic feed-forward of mpc.feedforward), the LPV table read
 with that structure. Without --lpv a synthetic
@@ -497,7 +497,7 @@ def main(argv=None):
         print("note: the benchmark is specified for >= 2000 steps", file=sys.stderr)
 
     study = yaml.safe_load(Path(args.config).read_text())
-    cfg = MPCConfig.from_dict(study["mpc"], source=f"{args.config} mpc")
+    cfg = MPCConfig.from_config(study["mpc"], source=f"{args.config} mpc")
     osqp_over = parse_osqp(args.osqp)
     if osqp_over:
         cfg = cfg.with_osqp(**osqp_over)

@@ -185,15 +185,15 @@ def main() -> None:
                     help="also sweep the band's half-width (how it was chosen; ~30 s more)")
     args = ap.parse_args()
     from airpath.engine.maps import SetpointSpec
-    from airpath.engine.params import params_from_config, read_published_parameters
+    from airpath.engine.params import EngineParams, read_published_parameters
     from airpath.engine.smoothing import GAIN_COLUMN, band, gain_dips, roughness
     from airpath.engine.steady_state import equilibrium
 
     cfg = yaml.safe_load(Path(args.config).read_text())
-    params = params_from_config(cfg["engine"], base_dir=ROOT)
+    params = EngineParams.from_config(cfg["engine"], base_dir=ROOT)
     published = read_published_parameters(ROOT / cfg["engine"]["parameters_file"])
     plants, scales = variants(params, published)
-    grid, spec = cfg["grid"], SetpointSpec(**cfg["setpoints"])
+    grid, spec = cfg["grid"], SetpointSpec.from_config(cfg["setpoints"])
     equilibrium(params, 1600.0, 40.0, 30.0, 65.0)  # compile / load the kernels
     shape = (len(grid["speed_rpm"]), len(grid["fuel_mm3"]))
     summary = {"scales": scales, "c_m2_rad_s": params.c_m2, "w_tlin_rad_s": params.w_tlin,

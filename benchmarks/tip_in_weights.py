@@ -68,7 +68,7 @@ def main(argv=None) -> dict:
     maps = OperatingMaps(read_parquet(res / "plant/steady_state.parquet"))
     regions = RegionTable.from_regions(read_parquet(res / "tuning/regions.parquet"))
     table = read_parquet(res / "tuning/weights.parquet")
-    mcfg = MPCConfig.from_dict(dict(cfg["mpc"]), source="config: mpc")
+    mcfg = MPCConfig.from_config(dict(cfg["mpc"]), source="config: mpc")
     dt, sub = cfg["numerics"]["dt_control_s"], cfg["numerics"]["substeps"]
     tun = cfg["tuning"]
     desired = desired_responses(tun["desired"], dt)

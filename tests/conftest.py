@@ -21,9 +21,9 @@ def config() -> dict:
 
 @pytest.fixture(scope="session")
 def params(config):
-    from airpath.engine.params import params_from_config
+    from airpath.engine.params import EngineParams
 
-    return params_from_config(config["engine"], base_dir=ROOT)
+    return EngineParams.from_config(config["engine"], base_dir=ROOT)
 
 
 @pytest.fixture(scope="session")
@@ -33,7 +33,8 @@ def maps_table(params, config):
 
     g = config["grid"]
     return build_setpoint_maps(params, np.array(g["speed_rpm"], float),
-                               np.array(g["fuel_mm3"], float), SetpointSpec(**config["setpoints"]))
+                               np.array(g["fuel_mm3"], float),
+                               SetpointSpec.from_config(config["setpoints"]))
 
 
 @pytest.fixture(scope="session")

@@ -46,7 +46,8 @@ def maps(params, config):
     from airpath.engine.torque import OperatingMaps
 
     steady = build_setpoint_maps(params, np.array([1600.0, 2400.0]),
-                                 np.array([30.0, 40.0, 50.0]), SetpointSpec(**config["setpoints"]))
+                                 np.array([30.0, 40.0, 50.0]),
+                                 SetpointSpec.from_config(config["setpoints"]))
     return OperatingMaps(steady)
 
 

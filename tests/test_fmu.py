@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from airpath.engine.model import OUT
-from airpath.engine.params import params_from_config
+from airpath.engine.params import EngineParams
 from airpath.engine.plant import make_plant
 from airpath.engine.simulate import Plant
 from airpath.engine.steady_state import equilibrium
@@ -30,7 +30,7 @@ OP = (1600.0, 50.0, 40.0, 50.0)   # speed rpm, fuel mm^3, EGR % open, VGT % clos
 @pytest.fixture(scope="module")
 def params():
     cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())
-    return params_from_config(cfg["engine"], ROOT)
+    return EngineParams.from_config(cfg["engine"], ROOT)
 
 
 @pytest.fixture(scope="module")

@@ -245,8 +245,8 @@ def test_bad_shapes_and_config_raise():
     with pytest.raises(InputError):
         IdentConfig(cond_max="big")
     with pytest.raises(InputError, match="refine_mode"):
-        IdentConfig.from_mapping({"refine_mode": "on"})
-    assert IdentConfig.from_mapping({"refine": "off"}).refine == "off"
+        IdentConfig.from_config({"refine_mode": "on"})
+    assert IdentConfig.from_config({"refine": "off"}).refine == "off"
 
 
 @pytest.mark.parametrize("m", [2, 3])

@@ -34,7 +34,8 @@ def maps(params, config):
     from airpath.engine.torque import OperatingMaps
 
     steady = build_setpoint_maps(params, np.array([2000.0, 2400.0]),
-                                 np.array([30.0, 40.0, 50.0]), SetpointSpec(**config["setpoints"]))
+                                 np.array([30.0, 40.0, 50.0]),
+                                 SetpointSpec.from_config(config["setpoints"]))
     return OperatingMaps(steady)
 
 
@@ -129,4 +130,4 @@ def test_bad_settings_raise():
     with pytest.raises(InputError):
         LimitSettings(growth=0.5)
     with pytest.raises(InputError):
-        LimitSettings.from_dict({"block_length": 0.1})
+        LimitSettings.from_config({"block_length": 0.1})

@@ -18,7 +18,7 @@ def _grid(table, col):
 
 
 def test_maps_follow_the_calibration_rules(maps_table, config):
-    spec = SetpointSpec(**config["setpoints"])
+    spec = SetpointSpec.from_config(config["setpoints"])
     assert len(maps_table) == 99
     p_im, x_egr = _grid(maps_table, "p_im_bar"), _grid(maps_table, "x_egr")
     assert np.all(np.diff(p_im, axis=1) > 0), "boost rises with load at every speed"

@@ -1,4 +1,4 @@
-"""MPCConfig / MPCWeights: defaults, from_dict, and rejection of bad values naming the field."""
+"""MPCConfig / MPCWeights: defaults, from_config (MPCWeights.from_dict), and rejection of bad values naming the field."""
 
 import math
 
@@ -40,7 +40,7 @@ def test_the_defaults_are_the_study_config():
 
     section = yaml.safe_load((Path(__file__).parents[1] / "config" / "config.yaml")
                              .read_text())["mpc"]
-    study, default = MPCConfig.from_dict(dict(section), source="config.yaml: mpc"), MPCConfig()
+    study, default = MPCConfig.from_config(dict(section), source="config.yaml: mpc"), MPCConfig()
     differ = [f.name for f in fields(MPCConfig) if getattr(study, f.name) != getattr(default,
                                                                                      f.name)]
     assert differ == []
@@ -53,12 +53,12 @@ def test_defaults_are_the_study_horizon_and_period():
     assert cfg.osqp_settings == DEFAULT_OSQP
 
 
-def test_from_dict_round_trip_and_osqp_merge():
+def test_from_config_round_trip_and_osqp_merge():
     d = {"horizon": 30, "dt_s": 0.02, "x_min": [1.0, 0.0], "x_max": [3.0, None],
          "u_min": [0, 0], "u_max": [100, 100], "slack_weight": [1e3, 1e5],
          "osqp": {"eps_abs": 1e-4, "max_iter": 100}, "model_refresh_tol": 0.2,
          "weights": {"q_p_im": 2.0}}
-    cfg = MPCConfig.from_dict(d)
+    cfg = MPCConfig.from_config(d)
     assert cfg.horizon == 30
     assert cfg.x_max == (3.0, math.inf)
     assert cfg.slack_weight == (1e3, 1e5)
@@ -95,9 +95,9 @@ def test_from_dict_round_trip_and_osqp_merge():
         ({"horizn": 50}, "horizn"),
     ],
 )
-def test_from_dict_rejects_bad_values_naming_the_field(patch, field):
+def test_from_config_rejects_bad_values_naming_the_field(patch, field):
     with pytest.raises(InputError) as exc:
-        MPCConfig.from_dict(patch)
+        MPCConfig.from_config(patch)
     assert exc.value.field == field
     assert field in str(exc.value)
 

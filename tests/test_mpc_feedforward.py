@@ -143,7 +143,7 @@ def test_the_model_loop_cannot_change_the_feedback_certificate(lpv):
                                          ("r_vgt", float("nan"))])
 def test_bad_settings_name_the_field(field, value):
     with pytest.raises(InputError) as err:
-        FeedforwardConfig.from_dict({"kind": "model", field: value})
+        FeedforwardConfig.from_config({"kind": "model", field: value})
     assert field in str(err.value)
 
 

@@ -47,6 +47,21 @@ def test_controllers_name_their_model_and_family():
     assert not study.CONTROLLERS["mpc_C_fuel_off"].fuel_disturbance
 
 
+def test_each_family_says_what_its_controllers_are_built_from():
+    """A controller with a model is built from its LPV table (and only such a one), a QP
+    family's controllers are the MPCs, and every family's artefacts are ones the workflow
+    knows (common.smk artefacts_of)."""
+    for c in study.CONTROLLERS.values():
+        fam = c.family_spec
+        assert ("lpv" in fam.artefacts) == (c.model is not None) == fam.solves_qp
+        assert set(fam.artefacts) <= {"lpv", "weights", "pi_gains", "regions"}
+        assert fam.config in ("mpc", "input_bounds", "none")
+    assert study.MPC_CONTROLLERS == ("mpc_A", "mpc_B", "mpc_C", "mpc_C_fuel_off",
+                                     "mpc_A_preview")
+    assert set(study.STUDY_MPCS) < set(study.MPC_CONTROLLERS)
+    assert study.FAMILIES["ff"].artefacts == ()
+
+
 def test_the_preview_mpc_is_no_study_mpc():
     """MPC-A with preview (not causal) is a row of its own: not one of the study's MPCs (the
     findings, the tip-in/out, the tuning), not in the Monte Carlo."""

@@ -120,8 +120,8 @@ def test_frame_round_trip_and_config(table):
     out = table.to_frame()
     assert len(out) == 99 and set(out["region_label"]) == set(REGION_LABELS.values())
     cfg = {"speed_threshold_rpm": 1700, "fuel_threshold_mm3": 90, "x_egr_threshold": 0.2}
-    assert RegionThresholds.from_mapping(cfg) == TH
+    assert RegionThresholds.from_config(cfg) == TH
     with pytest.raises(InputError):
-        RegionThresholds.from_mapping({"speed_threshold_rpm": 1700})
+        RegionThresholds.from_config({"speed_threshold_rpm": 1700})
     with pytest.raises(InputError):
         RegionTable.from_frame(df.iloc[1:], TH)

@@ -106,11 +106,11 @@ def test_turbine_efficiency_switch(published):
 
 
 def test_params_from_config_passes_the_switch(root, config):
-    from airpath.engine.params import params_from_config
+    from airpath.engine.params import EngineParams
 
     eng = dict(config["engine"], turbine_efficiency="published")
-    assert params_from_config(eng, base_dir=root).turbine_eff_smooth == 0.0
-    assert params_from_config(config["engine"], base_dir=root).turbine_eff_smooth == 1.0
+    assert EngineParams.from_config(eng, base_dir=root).turbine_eff_smooth == 0.0
+    assert EngineParams.from_config(config["engine"], base_dir=root).turbine_eff_smooth == 1.0
 
 
 def test_equilibrium_inside_the_band_needs_no_fallback(params, maps_table):
@@ -138,5 +138,5 @@ def test_vgt_gain_map_has_no_dips_with_the_smooth_c_m(params, config, maps_table
     assert smooth.min() > 0
     pub = with_mode(params, "published")
     table = build_setpoint_maps(pub, g["speed_rpm"], g["fuel_mm3"],
-                                SetpointSpec(**config["setpoints"]))
+                                SetpointSpec.from_config(config["setpoints"]))
     assert gain_dips(vgt_gain_map(pub, table).reshape(shape)) >= 3

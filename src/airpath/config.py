@@ -222,7 +222,7 @@ def _mpc_path(preview_field: str):
 
 
 def _engine_path(exc: InputError) -> str:
-    """The config path of a field of params_from_config's InputError."""
+    """The config path of a field of EngineParams.from_config's InputError."""
     if exc.source.endswith(".overrides"):
         return f"engine.overrides.{exc.field}"
     return _ENGINE_FIELDS.get(exc.field, f"engine.parameters_file ({exc.field})")
@@ -253,7 +253,7 @@ def config_specs(config: dict, source: str = "config", base_dir: str | Path = ".
     from airpath.mpc import MPCConfig
     from airpath.regions import RegionThresholds
     from airpath.robustness import RobustnessSpec
-    from airpath.study import CONTROLLERS, CYCLE_LIMITS
+    from airpath.study import CONTROLLERS, CYCLE_LIMITS, MPC_CONTROLLERS
     from airpath.tuning.cycle_limits import CycleLimitSettings, limit_spec
     from airpath.tuning.cycle_score import CycleObjectiveConfig
     from airpath.tuning.experiment import (
@@ -268,28 +268,28 @@ def config_specs(config: dict, source: str = "config", base_dir: str | Path = ".
     dt = num["dt_control_s"]
     specs: dict = {}
     if (config.get("plant") or {}).get("kind", "builtin") == "builtin":
-        from airpath.engine.params import params_from_config
+        from airpath.engine.params import EngineParams
 
         # an FMU plant's jobs never build the built-in engine (airpath.engines)
-        specs["engine"] = _build(source, lambda: params_from_config(config["engine"], base_dir),
-                                 _engine_path)
-    specs["setpoints"] = _build(source, lambda: SetpointSpec(**config["setpoints"]), "setpoints")
-    specs["excitation"] = _build(source, lambda: ExcitationSpec(**config["excitation"]),
+        specs["engine"] = _build(
+            source, lambda: EngineParams.from_config(config["engine"], base_dir), _engine_path)
+    specs["setpoints"] = _build(source, lambda: SetpointSpec.from_config(config["setpoints"]),
+                                "setpoints")
+    specs["excitation"] = _build(source, lambda: ExcitationSpec.from_config(config["excitation"]),
                                  "excitation")
-    specs["ident"] = _build(source, lambda: IdentConfig.from_mapping(config["ident"]), "ident")
+    specs["ident"] = _build(source, lambda: IdentConfig.from_config(config["ident"]), "ident")
     # the MPC of every controller, as common.smk's mpc_params gives it to the jobs
-    for name, ctl in CONTROLLERS.items():
-        if ctl.family != "mpc":
-            continue
+    for name in MPC_CONTROLLERS:
+        ctl = CONTROLLERS[name]
         d = {**config["mpc"], "dt_s": dt}
         if not ctl.fuel_disturbance:
             d["fuel_disturbance"] = False
         if ctl.preview:
             d["preview_s"] = cl["preview_s"]
         preview_field = "closed_loop.preview_s" if ctl.preview else "mpc.preview_s"
-        specs[f"mpc:{name}"] = _build(source, lambda d=d: MPCConfig.from_dict(d),
+        specs[f"mpc:{name}"] = _build(source, lambda d=d: MPCConfig.from_config(d),
                                       _mpc_path(preview_field))
-    specs["regions"] = _build(source, lambda: RegionThresholds.from_mapping(tun["regions"]),
+    specs["regions"] = _build(source, lambda: RegionThresholds.from_config(tun["regions"]),
                               "tuning.regions")
     desired = {}
     for out, resp in tun["desired"].items():
@@ -303,7 +303,7 @@ def config_specs(config: dict, source: str = "config", base_dir: str | Path = ".
     specs["step_experiment"] = _build(
         source, lambda: StepExperiment(tun["fuel_step_mm3"], tun["t_before_s"],
                                        tun["t_after_s"]), "tuning")
-    specs["response_limits"] = _build(source, lambda: LimitSettings.from_dict(tun["limits"]),
+    specs["response_limits"] = _build(source, lambda: LimitSettings.from_config(tun["limits"]),
                                       "tuning.limits")
     # the calibration's candidates at the searches' start values and their bounds' corners
     for key, make in (("search", lambda v: mpc_weights(v, tun["x_egr_scale"],

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from airpath.engine.model import NX
-from airpath.engine.params import EngineParams, params_from_config
+from airpath.engine.params import EngineParams
 from airpath.errors import InputError
 
 # Stage -> why a black-box plant cannot run it (the report lists these for an FMU study).
@@ -80,7 +80,7 @@ def engine_from_config(engine_cfg: dict, plant_cfg: dict | None = None,
     """The engine of config sections ``engine`` and ``plant`` (kind builtin | fmu)."""
     kind = (plant_cfg or {}).get("kind", "builtin")
     if kind == "builtin":
-        return params_from_config(engine_cfg, base_dir)
+        return EngineParams.from_config(engine_cfg, base_dir)
     if kind == "fmu":
         from airpath.fmu.spec import check_fmu_spec, spec_from_config
 

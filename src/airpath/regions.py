@@ -37,7 +37,7 @@ class RegionThresholds:
     x_egr_threshold: float
 
     @classmethod
-    def from_mapping(cls, cfg, source: str = "config") -> RegionThresholds:
+    def from_config(cls, cfg, source: str = "config") -> RegionThresholds:
         """From a mapping with the keys speed_threshold_rpm, fuel_threshold_mm3, x_egr_threshold."""
         vals = {}
         for key in ("speed_threshold_rpm", "fuel_threshold_mm3", "x_egr_threshold"):

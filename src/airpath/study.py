@@ -26,6 +26,26 @@ class ModelSpec:
 
 
 @dataclass(frozen=True)
+class FamilySpec:
+    """What the workflow needs of a controller family: the artefacts its controllers are built
+    from (of "lpv", "weights", "pi_gains", "regions", in the jobs' input order), the config they
+    read ("mpc": the mpc section; "input_bounds": u_min, u_max; "none"), and whether their step
+    solves a QP (solve times, the MPC rows of the report)."""
+
+    name: str
+    artefacts: tuple[str, ...]
+    config: str
+    solves_qp: bool
+
+
+FAMILIES = {
+    "mpc": FamilySpec("mpc", ("lpv", "weights", "regions"), "mpc", True),
+    "pi": FamilySpec("pi", ("pi_gains", "regions"), "input_bounds", False),
+    "ff": FamilySpec("ff", (), "none", False),
+}
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
     """A controller of the closed-loop stage: its family ("mpc", "ff", "pi"), the model an MPC
     predicts with, whether Model C's measured fuel term is used, whether it runs in the
@@ -41,6 +61,10 @@ class ControllerSpec:
     fuel_disturbance: bool = True
     in_robustness: bool = True
     preview: bool = False
+
+    @property
+    def family_spec(self) -> FamilySpec:
+        return FAMILIES[self.family]
 
 
 CASES = ("I", "II")
@@ -74,9 +98,11 @@ CONTROLLERS = {
 # the plant could reach over the closed-loop window, without preview (with the calibration's
 # x_egr weighting, and with x_egr weighted 100 times less) and with a preview.
 CYCLE_LIMITS = ("causal", "causal_p_im", "preview")
+# The controllers whose step solves a QP (the MPCs, with their variants).
+MPC_CONTROLLERS = tuple(c.name for c in CONTROLLERS.values() if c.family_spec.solves_qp)
 # The study's three MPCs (Section V), one per model.
-STUDY_MPCS = tuple(c.name for c in CONTROLLERS.values()
-                   if c.family == "mpc" and c.fuel_disturbance and not c.preview)
+STUDY_MPCS = tuple(n for n in MPC_CONTROLLERS
+                   if CONTROLLERS[n].fuel_disturbance and not CONTROLLERS[n].preview)
 # The controllers that see future targets (no part of the study's comparison).
 PREVIEW_CONTROLLERS = tuple(c.name for c in CONTROLLERS.values() if c.preview)
 

@@ -161,16 +161,12 @@ def input_bounds():
 
 
 def artefacts_of(name):
-    """The artefacts controller ``name`` is built from (none for feed-forward only)."""
+    """The artefacts controller ``name`` is built from (its family lists which; none for
+    feed-forward only)."""
     spec = study.CONTROLLERS[name]
-    if spec.family == "mpc":
-        return {"lpv": res(f"lpv/model_{spec.model}.parquet"),
-                "weights": res("tuning/weights.parquet"),
-                "regions": res("tuning/regions.parquet")}
-    if spec.family == "pi":
-        return {"pi_gains": res("tuning/pi_gains.parquet"),
-                "regions": res("tuning/regions.parquet")}
-    return {}
+    paths = {"lpv": f"lpv/model_{spec.model}.parquet", "weights": "tuning/weights.parquet",
+             "pi_gains": "tuning/pi_gains.parquet", "regions": "tuning/regions.parquet"}
+    return {key: res(paths[key]) for key in spec.family_spec.artefacts}
 
 
 def controller_inputs(wc):
@@ -204,11 +200,10 @@ def controller_params(wc):
     """The config a controller is built from: MPC settings for the MPCs, the input bounds for the
     PI, nothing for feed-forward only (so an MPC change does not rerun the others)."""
     spec = study.CONTROLLERS[wc.controller]
-    if spec.family == "mpc":
-        return mpc_params(spec.fuel_disturbance, spec.preview)
-    if spec.family == "pi":
-        return input_bounds()
-    return {}
+    # by the kind of config the family reads (airpath.study.FamilySpec.config)
+    config_of = {"mpc": lambda: mpc_params(spec.fuel_disturbance, spec.preview),
+                 "input_bounds": input_bounds, "none": dict}
+    return config_of[spec.family_spec.config]()
 
 
 # The tuning config each consumer reads, by name (optional keys only where set): the step

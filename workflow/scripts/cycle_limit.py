@@ -6,7 +6,7 @@ import json
 
 import numba
 
-from airpath.engine.params import params_from_config
+from airpath.engine.params import EngineParams
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import Progress, run_logged
@@ -18,7 +18,7 @@ def main(log, smk):
     cycle = getattr(smk.params, "cycle", None) or smk.wildcards.cycle
     limit = getattr(smk.params, "limit", None) or smk.wildcards.limit
     num, par = smk.params.numerics, smk.params.limits
-    params = params_from_config(smk.params.engine)
+    params = EngineParams.from_config(smk.params.engine)
     traj = cycle_window(read_parquet(smk.input.trajectory), smk.params.window_s)
     settings = CycleLimitSettings.from_config(par["cycle_limits"])
     spec = limit_spec(limit, settings, par["scales"]["p_im_scale_bar"],

@@ -13,7 +13,7 @@ def main(log, smk):
     params = engine_from_config(smk.params.engine, getattr(smk.params, "plant", None))
     steady = read_parquet(smk.input.steady_state,
                           ["speed_rpm", "fuel_mm3", "p_im_bar", "x_egr", "u_egr_pct", "u_vgt_pct"])
-    spec = ExcitationSpec(**smk.params.excitation)
+    spec = ExcitationSpec.from_config(smk.params.excitation)
     case = smk.wildcards.case
     num = smk.params.numerics
     log.info("Case %s: %d points, experiments %s, %.0f s per split", case, len(steady),

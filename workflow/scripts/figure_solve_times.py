@@ -8,7 +8,7 @@ from airpath.study import controller_spec
 
 def main(log, smk):
     runs = {name: read_parquet(smk.input[name], ["solve_time_ms", "iterations"])
-            for name in smk.input.keys() if controller_spec(name).family == "mpc"}
+            for name in smk.input.keys() if controller_spec(name).family_spec.solves_qp}
     solve_time_figure(runs, smk.wildcards.cycle, smk.params.dt_s * 1e3, smk.output[0])
 
 

@@ -12,7 +12,7 @@ def main(log, smk):
     data = read_parquet(smk.input.excitation, ["point", "experiment", "split", "p_im_bar", "x_egr",
                                                "u_egr_pct", "u_vgt_pct", "fuel_mm3"])
     steady = read_parquet(smk.input.steady_state)
-    cfg = IdentConfig.from_mapping(smk.params.ident, source="config: ident")
+    cfg = IdentConfig.from_config(smk.params.ident, source="config: ident")
     rows = identify_grid(data, steady, model, cfg, progress=Progress(log, f"model {model}"),
                          log=log.info)
     for structure, g in rows.groupby("structure", sort=False):

@@ -13,7 +13,7 @@ def main(log, smk):
     numba.set_num_threads(max(1, smk.threads))
     params = engine_from_config(smk.params.engine, getattr(smk.params, "plant", None))
     grid = smk.params.grid
-    spec = SetpointSpec(**smk.params.setpoints)
+    spec = SetpointSpec.from_config(smk.params.setpoints)
     log.info("building set-point maps on %d x %d points", len(grid["speed_rpm"]),
              len(grid["fuel_mm3"]))
     table = build_setpoint_maps(params, grid["speed_rpm"], grid["fuel_mm3"], spec,

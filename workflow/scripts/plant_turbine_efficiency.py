@@ -6,7 +6,7 @@ import numba
 import numpy as np
 
 from airpath.engine.maps import SetpointSpec
-from airpath.engine.params import params_from_config
+from airpath.engine.params import EngineParams
 from airpath.engine.smoothing import (
     GAIN_COLUMN,
     MODES,
@@ -21,11 +21,11 @@ from airpath.logs import run_logged
 
 def main(log, smk):
     numba.set_num_threads(max(1, smk.threads))
-    params = params_from_config(smk.params.engine)
+    params = EngineParams.from_config(smk.params.engine)
     grid = smk.params.grid
     shape = (len(grid["speed_rpm"]), len(grid["fuel_mm3"]))
     table = compare_turbine_efficiency(params, grid["speed_rpm"], grid["fuel_mm3"],
-                                       SetpointSpec(**smk.params.setpoints))
+                                       SetpointSpec.from_config(smk.params.setpoints))
     lo, hi = band(params)
     meta = {"units": "p_im_bar bar; x_egr -; u_egr_pct % open; u_vgt_pct % closed; "
                      "turbo_speed_rad_s rad/s; dp_im_du_vgt_bar_per_pct bar per % closed",

@@ -26,7 +26,7 @@ def main(log, smk):
     dt = num["dt_control_s"]
     params = engine_from_config(smk.params.engine, getattr(smk.params, "plant", None))
     maps = OperatingMaps(read_parquet(smk.input.steady_state), source=smk.input.steady_state)
-    settings = LimitSettings.from_dict(tun["limits"])
+    settings = LimitSettings.from_config(tun["limits"])
     if smk.rule == "response_limits_tip":
         tip = smk.params.tip
         cases = tip_limit_cases(params, maps, tip["speed_rpm"], tip["fuel_low_mm3"],

@@ -5,7 +5,7 @@ import pandas as pd
 
 from airpath.closed_loop import run_closed_loop
 from airpath.control.factory import controller_from_tables
-from airpath.engine.params import params_from_config
+from airpath.engine.params import EngineParams
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
@@ -22,7 +22,7 @@ def main(log, smk):
     sample = int(smk.wildcards.sample)
     draw = sample_draw(spec, rob["seed"], sample)
     log.info("sample %d: %s", sample, draw)
-    nominal = params_from_config(smk.params.engine)
+    nominal = EngineParams.from_config(smk.params.engine)
     plant = perturbed_params(nominal, draw)
     traj = cycle_window(read_parquet(smk.input.trajectory), smk.params.window_s)
     num, mpc = smk.params.numerics, smk.params.mpc

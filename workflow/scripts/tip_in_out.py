@@ -19,7 +19,7 @@ def main(log, smk):
     maps = OperatingMaps(read_parquet(smk.input.steady_state))
     regions = RegionTable.from_regions(read_parquet(smk.input.regions))
     weights = read_parquet(smk.input.weights)
-    cfg = MPCConfig.from_dict(dict(smk.params.mpc), source="config: mpc")
+    cfg = MPCConfig.from_config(dict(smk.params.mpc), source="config: mpc")
     num, tip = smk.params.numerics, smk.params.tip
     dt = num["dt_control_s"]
     desired = desired_responses(smk.params.desired, dt)

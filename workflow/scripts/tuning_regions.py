@@ -8,7 +8,7 @@ from airpath.study import REGION_NAMES
 
 def main(log, smk):
     steady = read_parquet(smk.input[0], ["speed_rpm", "fuel_mm3", "x_egr"])
-    th = RegionThresholds.from_mapping(smk.params.regions, source="config: tuning.regions")
+    th = RegionThresholds.from_config(smk.params.regions, source="config: tuning.regions")
     table = RegionTable.from_frame(steady, th, source=smk.input[0]).to_frame()
     table["region_name"] = table["region"].map(REGION_NAMES)
     counts = table.region.value_counts().sort_index().to_dict()

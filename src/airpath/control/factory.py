@@ -72,7 +72,7 @@ def _mpc_tables(name: str, *, mpc: dict, lpv: pd.DataFrame | None,
     """The LPV model (on the config's structure), the tuned weights and the MPC config."""
     if lpv is None or weights is None:
         raise InputError(name, "inputs", "the LPV table and the tuned weights")
-    cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
+    cfg = MPCConfig.from_config(dict(mpc), source="config: mpc")
     return {"lpv": LPVModel.from_table(lpv, source=source, structure=cfg.structure),
             "weights": weights, "mpc_cfg": cfg}
 

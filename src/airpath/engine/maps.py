@@ -52,6 +52,11 @@ class SetpointSpec:
     vgt_min_pct: float = 5.0  # margin box for the feed-forward VGT position [% closed]
     vgt_max_pct: float = 92.0
 
+    @classmethod
+    def from_config(cls, section: dict) -> SetpointSpec:
+        """From its config section (the keys are the fields)."""
+        return cls(**section)
+
     def __post_init__(self):
         src = "config: setpoints"
         for speed in ("low", "high"):

@@ -165,6 +165,12 @@ class EngineParams:
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
 
+    @classmethod
+    def from_config(cls, section: dict, base_dir: str | Path = ".") -> EngineParams:
+        """From the workflow's ``engine`` config section (already schema-checked); its
+        parameters_file is read relative to base_dir."""
+        return _from_engine_section(section, base_dir)
+
     @property
     def exhaust_wall_conductance(self) -> float:
         """Series conductance gas -> wall -> ambient [W/K]; equals the published pipe UA."""
@@ -431,8 +437,8 @@ def published_pipe_conductance(published: dict, k_f: float) -> float:
     )
 
 
-def params_from_config(engine_cfg: dict, base_dir: str | Path = ".") -> EngineParams:
-    """Build parameters from the workflow's ``engine`` config section (already schema-checked)."""
+def _from_engine_section(engine_cfg: dict, base_dir: str | Path = ".") -> EngineParams:
+    """EngineParams.from_config's work (the section already schema-checked)."""
     path = Path(base_dir) / engine_cfg["parameters_file"]
     thermal = ThermalSpec(**engine_cfg.get("thermal", {}))
     return build_params(

@@ -43,7 +43,7 @@ def build_reference_fmu(params: EngineParams, dest: str | Path) -> Path:
 def main(argv: list[str] | None = None) -> Path:
     import yaml
 
-    from airpath.engine.params import params_from_config
+    from airpath.engine.params import EngineParams
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", default="config/config.yaml",
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> Path:
     ap.add_argument("--base-dir", default=".", help="the folder the config's paths start from")
     args = ap.parse_args(argv)
     cfg = yaml.safe_load(Path(args.config).read_text())
-    out = build_reference_fmu(params_from_config(cfg["engine"], args.base_dir), args.out)
+    out = build_reference_fmu(EngineParams.from_config(cfg["engine"], args.base_dir), args.out)
     print(f"reference FMU of {args.config}'s engine: {out}")
     return out
 

@@ -48,6 +48,11 @@ class ExcitationSpec:
     seed_train: int = 1
     seed_val: int = 2
 
+    @classmethod
+    def from_config(cls, section: dict) -> ExcitationSpec:
+        """From its config section (the keys are the fields)."""
+        return cls(**section)
+
     def __post_init__(self):
         if self.seed_train == self.seed_val:
             raise InputError("config: excitation", "seed_val",

@@ -124,7 +124,7 @@ class IdentConfig:
         object.__setattr__(self, "ridge_scales", tuple(float(x) for x in sc))
 
     @classmethod
-    def from_mapping(cls, cfg: Mapping | None, source: str = "ident config") -> IdentConfig:
+    def from_config(cls, cfg: Mapping | None, source: str = "ident config") -> IdentConfig:
         """Build from a config mapping (e.g. the ``ident`` block of the study YAML)."""
         cfg = dict(cfg or {})
         known = {f.name for f in fields(cls)}

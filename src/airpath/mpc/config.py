@@ -252,10 +252,10 @@ class MPCConfig:
             raise InputError(SOURCE, "fuel_disturbance", "true or false", self.fuel_disturbance)
         from airpath.mpc.estimator import EstimatorConfig
 
-        object.__setattr__(self, "estimator", EstimatorConfig.from_dict(self.estimator))
+        object.__setattr__(self, "estimator", EstimatorConfig.from_config(self.estimator))
         from airpath.mpc.feedforward import FeedforwardConfig
 
-        object.__setattr__(self, "feedforward", FeedforwardConfig.from_dict(self.feedforward))
+        object.__setattr__(self, "feedforward", FeedforwardConfig.from_config(self.feedforward))
 
     @property
     def preview_steps(self) -> int:
@@ -272,7 +272,7 @@ class MPCConfig:
         return replace(self, osqp={**self.osqp, **settings})
 
     @classmethod
-    def from_dict(cls, d: dict, source: str = SOURCE) -> MPCConfig:
+    def from_config(cls, d: dict, source: str = SOURCE) -> MPCConfig:
         """From a plain config mapping (the workflow's section `mpc`); unknown keys are errors.
 
         A nested `weights` mapping is not part of MPCConfig: read it with MPCWeights.from_dict.

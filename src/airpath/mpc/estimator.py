@@ -52,7 +52,7 @@ class EstimatorConfig:
             object.__setattr__(self, name, vals)
 
     @classmethod
-    def from_dict(cls, d) -> EstimatorConfig:
+    def from_config(cls, d, source: str = "config mpc.estimator") -> EstimatorConfig:
         if isinstance(d, EstimatorConfig):
             return d
         if d is None:
@@ -62,8 +62,7 @@ class EstimatorConfig:
         known = {"kind", "measurement_std", "process_std"}
         for k in d:
             if k not in known:
-                raise InputError("config mpc.estimator", k, f"one of {sorted(known)}",
-                                 "unknown key")
+                raise InputError(source, k, f"one of {sorted(known)}", "unknown key")
         return cls(**d)
 
 

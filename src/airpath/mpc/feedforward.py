@@ -70,7 +70,7 @@ class FeedforwardConfig:
         object.__setattr__(self, "reference", ref)
 
     @classmethod
-    def from_dict(cls, d) -> FeedforwardConfig:
+    def from_config(cls, d, source: str = SOURCE) -> FeedforwardConfig:
         if isinstance(d, FeedforwardConfig):
             return d
         if d is None:
@@ -80,7 +80,7 @@ class FeedforwardConfig:
         known = set(cls.__dataclass_fields__)
         for k in d:
             if k not in known:
-                raise InputError(SOURCE, k, f"one of {sorted(known)}", "unknown key")
+                raise InputError(source, k, f"one of {sorted(known)}", "unknown key")
         return cls(**d)
 
 

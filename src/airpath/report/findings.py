@@ -37,7 +37,7 @@ from airpath.report.verdicts import (
     evaluate,
     untested,
 )
-from airpath.study import MODELS, PREVIEW_CONTROLLERS, STUDY_MPCS
+from airpath.study import MODELS, MPC_CONTROLLERS, PREVIEW_CONTROLLERS, STUDY_MPCS
 
 PERIOD_MS = paper_value("control_period_ms")   # the study's sampling and control period
 MPCS = STUDY_MPCS
@@ -399,7 +399,7 @@ def _fuel_term(table: pd.DataFrame, case: Case) -> Outcome:
 def _mpc_rows(table: pd.DataFrame) -> pd.DataFrame:
     """The causal MPCs' rows (a preview MPC's row is no part of the findings)."""
     names = table.controller.astype(str)
-    return table[names.str.startswith("mpc_") & ~names.isin(PREVIEW_CONTROLLERS)]
+    return table[names.isin(MPC_CONTROLLERS) & ~names.isin(PREVIEW_CONTROLLERS)]
 
 
 _NO_SOLVE_TIMES = "no MPC rows with solve times in the closed-loop table"

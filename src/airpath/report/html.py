@@ -48,7 +48,7 @@ from airpath.report.summary import (
     step_time_summary,
     tip_summary,
 )
-from airpath.study import CONTROLLERS
+from airpath.study import CONTROLLERS, MPC_CONTROLLERS
 
 PACKAGES = ("airpath", "snakemake", "numpy", "scipy", "pandas", "pyarrow", "osqp", "sysidentpy",
             "matplotlib", "numba")
@@ -268,7 +268,7 @@ def ecu_note(tables: Mapping[str, pd.DataFrame], period_ms: float = 20.0) -> str
     for stem, df in tables.items():
         if not stem.startswith("closed_loop_") or "solve_time_median_ms" not in df.columns:
             continue
-        for r in df[df.controller.astype(str).str.startswith("mpc_")].itertuples():
+        for r in df[df.controller.astype(str).isin(MPC_CONTROLLERS)].itertuples():
             lo, hi = ECU_SLOWDOWN
             rows.append(
                 f"<li>{_esc(stem.removeprefix('closed_loop_').upper())} {_esc(r.controller)}: "

@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from airpath.study import CONTROLLERS, CYCLE_LIMITS
+from airpath.study import CONTROLLERS, CYCLE_LIMITS, MPC_CONTROLLERS
 
 ERRORS = {"p_im": "mean_abs_err_p_im_bar", "x_egr": "mean_abs_err_x_egr"}
 OUTPUTS = tuple(ERRORS)
@@ -100,7 +100,7 @@ def tip_summary(tip: pd.DataFrame, baselines: pd.DataFrame | None = None) -> pd.
     frames = [tip] + ([baselines] if baselines is not None else [])
     table = pd.concat(frames, ignore_index=True)
     names = list(dict.fromkeys(table.controller))
-    mpcs = [n for n in controller_order(names) if n.startswith("mpc_")]
+    mpcs = [n for n in controller_order(names) if n in MPC_CONTROLLERS]
     order = mpcs + [n for n in controller_order(names) if n not in mpcs]
     cols = [f"t90_{d}_{o}_s" for d in DIRECTIONS for o in OUTPUTS]
     rows = []
@@ -127,7 +127,7 @@ def step_time_summary(closed_loop: pd.DataFrame, period_ms: float) -> dict | Non
     """The MPCs' step times of one cycle: the largest median and p99 [ms] over the MPC rows,
     with the controller names, and the p99 as a share of the period [%]; also the largest
     maximum and the QP fallbacks in total. None without an MPC row."""
-    m = closed_loop[closed_loop.controller.astype(str).str.startswith("mpc_")]
+    m = closed_loop[closed_loop.controller.astype(str).isin(MPC_CONTROLLERS)]
     if m.empty or "solve_time_p99_ms" not in m:
         return None
     i_med = int(np.argmax(m.solve_time_median_ms.to_numpy()))

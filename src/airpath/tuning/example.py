@@ -33,7 +33,7 @@ def example_runs(params: EngineParams, maps: OperatingMaps, regions: RegionTable
     ex = tun["example_point"]
     region = regions.lookup(ex["speed_rpm"], ex["fuel_mm3"])
     model = ex["model"]
-    cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
+    cfg = MPCConfig.from_config(dict(mpc), source="config: mpc")
     lpv = LPVModel.from_table(lpv_table, source=lpv_source, structure=cfg.structure)
     tuned = weights_by_region(weights, model)[region]
     # q_p_im at mpc_weights' default p_im_scale_bar, as the figure has always drawn it.

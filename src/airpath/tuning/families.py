@@ -87,7 +87,7 @@ class MPCFamily:
                      ) -> tuple[LPVModel, MPCConfig]:
         if lpv_table is None:
             raise InputError("tune_pair", "lpv_table", f"the LPV table of {self.name}", "none")
-        cfg = MPCConfig.from_dict(dict(mpc), source="config: mpc")
+        cfg = MPCConfig.from_config(dict(mpc), source="config: mpc")
         return LPVModel.from_table(lpv_table, source=lpv_source, structure=cfg.structure), cfg
 
     def controller(self, values: dict[str, float], region: int, regions: RegionTable, *,

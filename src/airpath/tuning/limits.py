@@ -97,7 +97,8 @@ class LimitSettings:
                              self.max_iterations)
 
     @classmethod
-    def from_dict(cls, cfg: dict | None) -> LimitSettings:
+    def from_config(cls, cfg: dict | None, source: str = "config: tuning.limits"
+                    ) -> LimitSettings:
         cfg = dict(cfg or {})
         unknown = sorted(set(cfg) - set(cls.__dataclass_fields__))
         if unknown:
