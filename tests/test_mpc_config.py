@@ -1,4 +1,5 @@
-"""MPCConfig / MPCWeights: defaults, from_config (MPCWeights.from_dict), and rejection of bad values naming the field."""
+"""MPCConfig / MPCWeights: defaults, from_config (MPCWeights.from_dict), and rejection of bad
+values naming the field."""
 
 import math
 
