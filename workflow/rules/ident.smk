@@ -65,7 +65,7 @@ rule lpv:
     conda:
         "../envs/airpath.yaml"
     script:
-        "../scripts/lpv_assemble.py"
+        "../scripts/lpv.py"
 
 
 rule validate:

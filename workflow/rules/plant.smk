@@ -21,7 +21,7 @@ rule steady_state:
     conda:
         "../envs/airpath.yaml"
     script:
-        "../scripts/plant_steady_state.py"
+        "../scripts/steady_state.py"
 
 
 rule turbine_efficiency_comparison:
@@ -45,7 +45,7 @@ rule turbine_efficiency_comparison:
     conda:
         "../envs/airpath.yaml"
     script:
-        "../scripts/plant_turbine_efficiency.py"
+        "../scripts/turbine_efficiency_comparison.py"
 
 
 rule cycle:
@@ -68,7 +68,7 @@ rule cycle:
     conda:
         "../envs/airpath.yaml"
     script:
-        "../scripts/cycle_trajectory.py"
+        "../scripts/cycle.py"
 
 
 rule step_comparison:
@@ -90,7 +90,7 @@ rule step_comparison:
     conda:
         "../envs/airpath.yaml"
     script:
-        "../scripts/plant_step_comparison.py"
+        "../scripts/step_comparison.py"
 
 
 rule figure_step_comparison:

@@ -4,35 +4,6 @@
 # the whole config, so any config change rebuilds the report.
 
 
-# The tip-in/out of feed-forward only and the PI (rule tip_in_out runs the MPCs): the report's
-# tip-in/out figure and summary hold the MPCs against both baselines and the plant's limit.
-rule tip_in_out_baselines:
-    input:
-        **PLANT_INPUT,
-        steady_state=res("plant/steady_state.parquet"),
-        regions=res("tuning/regions.parquet"),
-        pi_gains=res("tuning/pi_gains.parquet"),
-        **({} if BLACK_BOX else {"limits": res("tuning/limits/tip.parquet")}),
-    output:
-        series=res("closed_loop/tip_in_out_baselines.parquet"),
-        table=report(res("tables/tip_in_out_baselines.csv"), caption="../report/tip_in_out.rst",
-                     category="Closed loop", subcategory="tip-in/out"),
-    params:
-        **plant_params(),
-        mpc=input_bounds(),
-        tip=canonical(config["closed_loop"]["tip_in_out"]),
-        desired=canonical(config["tuning"]["desired"]),
-        spec=canonical(config["tuning"]["spec"]),
-    log:
-        res("logs/closed_loop/tip_in_out_baselines.log"),
-    benchmark:
-        res("benchmarks/closed_loop/tip_in_out_baselines.tsv"),
-    conda:
-        "../envs/airpath.yaml"
-    script:
-        "../scripts/tip_in_out_baselines.py"
-
-
 # The report's summary as a figure: each controller's cycle errors against the cycle limits.
 rule figure_summary:
     input:

@@ -15,7 +15,7 @@ rule regions:
     conda:
         "../envs/airpath.yaml"
     script:
-        "../scripts/tuning_regions.py"
+        "../scripts/regions.py"
 
 
 rule tuning_cycle_limit:
