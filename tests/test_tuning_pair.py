@@ -12,6 +12,7 @@ from airpath.errors import InputError
 from airpath.mpc import MPCConfig
 from airpath.mpc.synthetic import synthetic_lpv
 from airpath.regions import RegionTable
+from airpath.tuning.config import TuningConfig
 from airpath.tuning.experiment import mpc_weights
 from airpath.tuning.families import FAMILIES, MPCFamily, PIFamily, tuned_family
 from airpath.tuning.pair import (
@@ -24,7 +25,9 @@ from airpath.tuning.pair import (
 SPEEDS, FUELS = np.array([1000.0, 2000.0, 3000.0]), np.array([10.0, 50.0, 90.0])
 # Three regions on the grid: a step that leaves region 2 must keep the candidate's values.
 TABLE = RegionTable(SPEEDS, FUELS, [[1, 2, 3], [1, 2, 3], [4, 5, 6]])
-TUNING = {"x_egr_scale": 10.0, "p_im_scale_bar": 0.1}
+TUNING_SECTION = {"x_egr_scale": 10.0, "p_im_scale_bar": 0.1}
+TUNING = TuningConfig.from_config(TUNING_SECTION)
+NONE = TuningConfig()   # a section without the MPC scales
 BOUNDS = {"u_min": [0.0, 0.0], "u_max": [100.0, 100.0]}
 VALUES = {"x_egr_priority": 0.5, "r_egr": 2.0, "r_vgt": 0.5}
 GAINS = {"kp_vgt": 20.0, "ki_vgt": 60.0, "kp_egr": 80.0, "ki_egr": 200.0}
@@ -64,7 +67,7 @@ def test_mpc_candidate_is_the_one_weight_set_everywhere():
 
 def test_pi_candidate_is_the_one_gain_set_everywhere():
     lpv = synthetic_lpv(3, 3, seed=3)
-    cand = RegionCandidates("pi", 5, TABLE, {}, BOUNDS, 0.02)   # no MPC scales needed
+    cand = RegionCandidates("pi", 5, TABLE, NONE, BOUNDS, 0.02)   # no MPC scales needed
     direct = GainScheduledPI({5: PIGains(**GAINS)}, dt_s=0.02, u_min=BOUNDS["u_min"],
                              u_max=BOUNDS["u_max"])
     np.testing.assert_array_equal(drive(cand(GAINS), lpv), drive(direct, lpv))
@@ -79,14 +82,15 @@ def empty_run(family, **kw):
     # Region 3 has no node on this grid: nothing is simulated, so no plant or cycle is needed.
     table = RegionTable(SPEEDS, FUELS, [[1, 2, 2], [1, 2, 2], [4, 5, 6]])
     # As the rules pass it: both families are certified.
-    tuning = {**TUNING, "points_per_region": 2, "pi": {"start_log10": {k: 1.0 for k in GAINS},
-                                                       "bounds_log10": {}},
+    tuning = {**TUNING_SECTION, "points_per_region": 2,
+              "pi": {"start_log10": {k: 1.0 for k in GAINS}, "bounds_log10": {}},
               "certificate": {"slowest_mode_s": 100.0}}
     if family != "pi":
         tuning.update(search={"start_log10": {"r_vgt": 0.0, "x_egr_priority": -1.0,
                                               "r_egr": 1.0}, "bounds_log10": {}})
     return tune_pair(family, 3, params=None, maps=None, regions=table, cycle=None, limits=None,
-                     tuning_cfg=tuning, numerics={"dt_control_s": 0.02, "substeps": 4},
+                     tuning=TuningConfig.from_config(tuning),
+                     numerics={"dt_control_s": 0.02, "substeps": 4},
                      mpc={**BOUNDS, "x_min": [0.5, 0.0], "x_max": [4.0, 0.6],
                           "structure": "first_order"},
                      **kw)
@@ -117,7 +121,7 @@ CERTIFICATE = ["closed_loop_spectral_radius_max", "stability_margin", "certified
 def test_the_families_give_their_certificate_columns_in_order():
     lpv = synthetic_lpv(3, 3, seed=3)
     mpc = RegionCandidates("mpc_B", 2, TABLE, TUNING, BOUNDS, 0.02, lpv, MPCConfig())
-    pi = RegionCandidates("pi", 2, TABLE, {}, BOUNDS, 0.02)
+    pi = RegionCandidates("pi", 2, TABLE, NONE, BOUNDS, 0.02)
     assert isinstance(mpc.family, MPCFamily) and isinstance(pi.family, PIFamily)
     # the order is the Parquet file's column order: the MPC's weights first
     cols = certificate_columns(mpc, VALUES, (), [(1000.0, 10.0)], 50.0)
@@ -130,14 +134,15 @@ def test_the_families_give_their_certificate_columns_in_order():
 
 def test_the_family_of_each_tuned_controller():
     assert tuple(FAMILIES) == ("mpc_A", "mpc_B", "mpc_C", "pi")
-    tuning = {**TUNING,
-              "search": {"start_log10": {"r_egr": 1.0}, "bounds_log10": {"r_egr": [0, 2]}},
-              "pi": {"start_log10": {"kp_vgt": 1.0}, "bounds_log10": {}}}
+    tuning = TuningConfig.from_config({
+        **TUNING_SECTION,
+        "search": {"start_log10": {"r_egr": 1.0}, "bounds_log10": {"r_egr": [0, 2]}},
+        "pi": {"start_log10": {"kp_vgt": 1.0}, "bounds_log10": {}}})
     for name in ("mpc_A", "mpc_B", "mpc_C"):
         fam = tuned_family(name, tuning)
         assert (fam.name, fam.model) == (name, name[-1])
-        assert fam.search_space(tuning) == ({"r_egr": 1.0}, {"r_egr": [0, 2]})
-    pi = tuned_family("pi", {})   # reads no MPC scale
+        assert fam.search_space(tuning) == ({"r_egr": 1.0}, {"r_egr": (0, 2)})
+    pi = tuned_family("pi", NONE)   # reads no MPC scale
     assert (pi.name, pi.model) == ("pi", "pi")
     assert pi.search_space(tuning) == ({"kp_vgt": 1.0}, {})
     assert pi.design_model(BOUNDS, None, "none") == (None, None)
@@ -152,5 +157,5 @@ def test_the_design_gains_are_the_model_s_and_the_pairing():
     np.testing.assert_array_equal(tuned_family("mpc_A", TUNING).design_gain(lpv)(1500.0, 40.0),
                                   lpv.at(1500.0, 40.0).dc_gain())
     # the PI: EGR on x_egr, VGT on p_im, at any operating point
-    np.testing.assert_array_equal(tuned_family("pi", {}).design_gain(None)(1500.0, 40.0),
+    np.testing.assert_array_equal(tuned_family("pi", NONE).design_gain(None)(1500.0, 40.0),
                                   [[0.0, 1.0], [1.0, 0.0]])

@@ -254,6 +254,7 @@ def config_specs(config: dict, source: str = "config", base_dir: str | Path = ".
     from airpath.regions import RegionThresholds
     from airpath.robustness import RobustnessSpec
     from airpath.study import CONTROLLERS, CYCLE_LIMITS, MPC_CONTROLLERS
+    from airpath.tuning.config import TuningConfig
     from airpath.tuning.cycle_limits import CycleLimitSettings, limit_spec
     from airpath.tuning.cycle_score import CycleObjectiveConfig
     from airpath.tuning.experiment import (
@@ -297,7 +298,13 @@ def config_specs(config: dict, source: str = "config", base_dir: str | Path = ".
                               lambda exc, o=out: ("numerics.dt_control_s" if exc.field == "dt_s"
                                                   else f"tuning.desired.{o}.{exc.field}")))
     specs["desired"] = desired
-    specs["tuning_spec"] = _build(source, lambda: tuning_spec(tun),
+    def spec_only():   # tuning.spec alone (the cycle's fields are checked below)
+        return TuningConfig(t90_max_s=dict(tun["spec"]["t90_max_s"]),
+                            overshoot_max_pct=dict(tun["spec"]["overshoot_max_pct"]),
+                            step_violation_weight=(tun.get("cycle") or {}).get(
+                                "step_violation_weight"))
+
+    specs["tuning_spec"] = _build(source, lambda: tuning_spec(spec_only()),
                                   lambda exc: ("tuning.spec" if exc.field == "outputs"
                                                else _dotted("tuning.spec", exc.field)))
     specs["step_experiment"] = _build(
@@ -337,4 +344,7 @@ def config_specs(config: dict, source: str = "config", base_dir: str | Path = ".
             exc.field, exc.field)))
     specs["robustness"] = _build(source, lambda: RobustnessSpec.from_config(config["robustness"]),
                                  "robustness")
+    # the calibration's whole spec, as its jobs build it from their part of the section (each
+    # of its parts is checked above, naming the field)
+    specs["tuning"] = _build(source, lambda: TuningConfig.from_config(tun), "tuning")
     return specs

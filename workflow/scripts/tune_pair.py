@@ -8,6 +8,7 @@ from airpath.engines import engine_from_config
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
 from airpath.regions import RegionTable
+from airpath.tuning.config import TuningConfig
 from airpath.tuning.pair import tune_pair
 
 
@@ -26,7 +27,8 @@ def main(log, smk):
         maps=OperatingMaps(read_parquet(smk.input.steady_state), source=smk.input.steady_state),
         regions=RegionTable.from_regions(read_parquet(smk.input.regions)),
         cycle=read_parquet(smk.input.cycle), limits=optional(smk.input, "limits"),
-        tuning_cfg=smk.params.tuning, numerics=smk.params.numerics, mpc=smk.params.mpc,
+        tuning=TuningConfig.from_config(smk.params.tuning), numerics=smk.params.numerics,
+        mpc=smk.params.mpc,
         lpv_table=read_parquet(lpv_path) if lpv_path else None, lpv_source=str(lpv_path),
         cycle_limit=optional(smk.input, "cycle_limit"), log=log)
     write_parquet(pd.DataFrame([row]), smk.output[0])

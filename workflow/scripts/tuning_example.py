@@ -7,6 +7,7 @@ from airpath.engines import engine_from_config
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
 from airpath.regions import RegionTable
+from airpath.tuning.config import TuningConfig
 from airpath.tuning.example import example_runs
 
 
@@ -16,7 +17,8 @@ def main(log, smk):
         engine_from_config(smk.params.engine, getattr(smk.params, "plant", None)),
         OperatingMaps(read_parquet(smk.input.steady_state)),
         RegionTable.from_regions(read_parquet(smk.input.regions)), read_parquet(smk.input.lpv),
-        read_parquet(smk.input.weights), smk.params.tuning, smk.params.numerics, smk.params.mpc,
+        read_parquet(smk.input.weights), TuningConfig.from_config(smk.params.tuning),
+        smk.params.numerics, smk.params.mpc,
         lpv_source=smk.input.lpv)
     log.info("example runs: %s", runs.groupby("run", sort=False).size().to_dict())
     write_parquet(runs, smk.output[0])

@@ -12,7 +12,8 @@ from airpath.engine.torque import OperatingMaps
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.regions import OperatingPoint, RegionTable
-from airpath.tuning.experiment import StepExperiment, mpc_weights, step_cases
+from airpath.tuning.config import TuningConfig
+from airpath.tuning.experiment import mpc_weights, step_cases
 from airpath.tuning.families import region_mpc
 from airpath.tuning.pair import single_region_table
 
@@ -20,29 +21,27 @@ RUN_LABELS = ("start weights", "tuned weights")
 
 
 def example_runs(params: EngineParams, maps: OperatingMaps, regions: RegionTable,
-                 lpv_table: pd.DataFrame, weights: pd.DataFrame, tuning_cfg: dict,
+                 lpv_table: pd.DataFrame, weights: pd.DataFrame, tuning: TuningConfig,
                  numerics: dict, mpc: dict, lpv_source: str = "LPV table") -> pd.DataFrame:
     """The closed loops of the example, one after the other: columns run (RUN_LABELS), model,
     region, then airpath.closed_loop.run_closed_loop's (t_s [s] from the step, ...).
 
-    tuning_cfg: the config's tuning section (example_point {speed_rpm, fuel_mm3, model},
-    search.start_log10, x_egr_scale, fuel_step_mm3, t_before_s, t_after_s); lpv_table: the
+    tuning: the config's tuning section (its example_point, the MPC search's start, x_egr_scale
+    and the fuel step); lpv_table: the
     example model's LPV artefact; weights: the tuned weights table (tuning/weights.parquet).
     """
-    tun = tuning_cfg
-    ex = tun["example_point"]
-    region = regions.lookup(ex["speed_rpm"], ex["fuel_mm3"])
-    model = ex["model"]
+    ex = tuning.need("example_point")
+    region = regions.lookup(ex.speed_rpm, ex.fuel_mm3)
+    model = ex.model
     cfg = MPCConfig.from_config(dict(mpc), source="config: mpc")
     lpv = LPVModel.from_table(lpv_table, source=lpv_source, structure=cfg.structure)
     tuned = weights_by_region(weights, model)[region]
     # q_p_im at mpc_weights' default p_im_scale_bar, as the figure has always drawn it.
-    start = mpc_weights({k: 10.0 ** v for k, v in tun["search"]["start_log10"].items()},
-                        tun["x_egr_scale"])
+    start = mpc_weights({k: 10.0 ** v for k, v in tuning.need("mpc_space").start_log10.items()},
+                        tuning.need("x_egr_scale"))
     dt = numerics["dt_control_s"]
-    pt = OperatingPoint(region, -1, -1, float(ex["speed_rpm"]), float(ex["fuel_mm3"]), "example")
-    exp = StepExperiment(tun["fuel_step_mm3"], tun["t_before_s"], tun["t_after_s"])
-    case = step_cases(params, maps, [pt], exp, dt)[0]   # the step up ("rise")
+    pt = OperatingPoint(region, -1, -1, ex.speed_rpm, ex.fuel_mm3, "example")
+    case = step_cases(params, maps, [pt], tuning.need("step"), dt)[0]   # the step up ("rise")
     single = single_region_table(regions, region)
     frames = []
     for label, w in zip(RUN_LABELS, (start, tuned), strict=True):

@@ -21,10 +21,10 @@ from airpath.control.base import Controller, FeedForwardOnly
 from airpath.engine.params import EngineParams
 from airpath.engine.steady_state import equilibrium
 from airpath.engine.torque import OperatingMaps, cycle_window
-from airpath.errors import InputError
 from airpath.metrics import StepMetrics, step_metrics_from_table
 from airpath.mpc import MPCWeights
 from airpath.regions import OperatingPoint
+from airpath.tuning.config import StepExperiment, TuningConfig
 from airpath.tuning.cycle_score import (
     choose_windows,
     cycle_score,
@@ -58,23 +58,6 @@ def search_order(names) -> tuple[str, ...]:
         if sorted(names) == sorted(known):
             return known
     return tuple(sorted(names))
-
-
-@dataclass(frozen=True)
-class StepExperiment:
-    """Fuel steps of ``fuel_step_mm3`` up ('rise') and down ('fall') from the nominal fuel,
-    clamped to the grid; ``t_before_s`` of steady operation, ``t_after_s`` of response."""
-
-    fuel_step_mm3: float = 10.0
-    t_before_s: float = 0.5
-    t_after_s: float = 3.0
-
-    def __post_init__(self):
-        if not self.fuel_step_mm3 > 0:
-            raise InputError("config: tuning", "fuel_step_mm3", "a positive step",
-                             self.fuel_step_mm3)
-        if not (self.t_before_s > 0 and self.t_after_s > 0):
-            raise InputError("config: tuning", "t_before_s/t_after_s", "positive durations")
 
 
 @dataclass
@@ -268,48 +251,43 @@ def desired_responses(desired_cfg: dict, dt_s: float) -> dict[str, DesiredRespon
             for o, v in desired_cfg.items()}
 
 
-def tuning_spec(tuning_cfg: dict, t90_max_by_step=None):
+def tuning_spec(tuning: TuningConfig, t90_max_by_step=None):
     """The TuningSpec of the config's tuning.spec (optionally with per-step t90 targets)."""
 
-    return TuningSpec(t90_max_s=dict(tuning_cfg["spec"]["t90_max_s"]),
-                      overshoot_max_pct=dict(tuning_cfg["spec"]["overshoot_max_pct"]),
+    return TuningSpec(t90_max_s=dict(tuning.need("t90_max_s")),
+                      overshoot_max_pct=dict(tuning.need("overshoot_max_pct")),
                       t90_max_by_step=t90_max_by_step or None,
-                      step_violation_weight=(tuning_cfg.get("cycle") or {}).get(
-                          "step_violation_weight"))
+                      step_violation_weight=tuning.step_violation_weight)
 
 
 def tune_region(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],
-                make_controller: Callable[[dict[str, float]], Controller], tuning_cfg: dict,
-                start_log10: dict[str, float], bounds_log10: dict[str, tuple[float, float]],
-                dt_s: float, substeps: int, log=None, label: str = "",
-                linearizations=(), limits: pd.DataFrame | None = None, cycle_windows=(),
-                cycle_cfg=None, x_bounds=(None, None)) -> TuningResult:
+                make_controller: Callable[[dict[str, float]], Controller],
+                tuning: TuningConfig, start_log10: dict[str, float],
+                bounds_log10: dict[str, tuple[float, float]], dt_s: float, substeps: int,
+                log=None, label: str = "", linearizations=(), limits: pd.DataFrame | None = None,
+                cycle_windows=(), cycle_cfg=None, x_bounds=(None, None)) -> TuningResult:
     """The study's calibration at one region's representative points, automated: fuel steps up
-    and down, metrics against G(z), the specification of ``tuning_cfg['spec']`` (its t90
-    relaxed to 1.25 x the plant's response limit where ``limits`` shows 2 s cannot be
-    reached), cycle windows scored against feed-forward only (`prepare_cycle_windows`,
+    and down, metrics against G(z), the specification of tuning.spec (its t90 relaxed to
+    1.25 x the plant's response limit where ``limits`` shows 2 s cannot be reached), cycle
+    windows scored against feed-forward only (`prepare_cycle_windows`,
     airpath.tuning.cycle_score) and the search of airpath.tuning.tune_weights over the
     parameters named in ``start_log10``. With plant linearizations (`plant_linearizations`,
     e.g. at every grid point of the region), weights whose loop around any of them has a
-    spectral radius at or above ``stability_margin(tuning_cfg['certificate']['slowest_mode_s'])``
-    are rejected."""
+    spectral radius at or above ``stability_margin(tuning.slowest_mode_s)`` are rejected."""
 
-    desired = desired_responses(tuning_cfg["desired"], dt_s)
-    spec = tuning_spec(tuning_cfg, limit_t90_targets(limits, points,
-                                                     tuning_cfg["spec"]["t90_max_s"]))
-    exp = StepExperiment(tuning_cfg["fuel_step_mm3"], tuning_cfg["t_before_s"],
-                         tuning_cfg["t_after_s"])
-    cases = step_cases(params, maps, points, exp, dt_s)
+    desired = desired_responses(tuning.need("desired"), dt_s)
+    spec = tuning_spec(tuning, limit_t90_targets(limits, points, tuning.need("t90_max_s")))
+    cases = step_cases(params, maps, points, tuning.need("step"), dt_s)
     margin = 1.0
     if linearizations:
-        margin = stability_margin(tuning_cfg["certificate"]["slowest_mode_s"], dt_s)
+        margin = stability_margin(tuning.need("slowest_mode_s"), dt_s)
     evaluate = make_evaluate(params, cases, make_controller, desired, dt_s, substeps,
-                             min_step=tuning_cfg.get("min_step"), linearizations=linearizations,
+                             min_step=tuning.min_step, linearizations=linearizations,
                              radius_margin=margin, cycle_windows=cycle_windows,
                              cycle_cfg=cycle_cfg, x_bounds=x_bounds)
-    search = tuning_cfg["search"]
+    search = tuning.need("search")
     names = search_order(start_log10)
     return tune_weights(evaluate, spec, start_log10, {k: tuple(v) for k, v in bounds_log10.items()},
-                        max_evaluations=search["max_evaluations"], seed=search["seed"],
-                        method=search["method"], log=log, label=label, names=names,
+                        max_evaluations=search.max_evaluations, seed=search.seed,
+                        method=search.method, log=log, label=label, names=names,
                         on_error="penalise")

@@ -2,8 +2,9 @@
 (airpath.tuning.pair) needs of each, behind one protocol, so the calibration never asks which
 family it tunes.
 
-``tuned_family(name, tuning_cfg)`` gives the family of a tuned controller: `MPCFamily` for the
-study's MPCs ("mpc_A", "mpc_B", "mpc_C"), `PIFamily` for "pi".
+``tuned_family(name, tuning)`` gives the family of a tuned controller (tuning: the job's
+airpath.tuning.config.TuningConfig): `MPCFamily` for the study's MPCs ("mpc_A", "mpc_B",
+"mpc_C"), `PIFamily` for "pi".
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig, MPCWeights
 from airpath.regions import RegionTable
 from airpath.study import CONTROLLERS, STUDY_MPCS
+from airpath.tuning.config import TuningConfig
 from airpath.tuning.experiment import mpc_weights
 
 # (speed [rpm], fuel [mm^3]) -> steady-state gain (2, 2) of (EGR, VGT) on (p_im, x_egr)
@@ -35,7 +37,7 @@ class TunedFamily(Protocol):
     name: str    # the controller's name ("mpc_A", ..., "pi")
     model: str   # the row's model column ("A", ..., "pi")
 
-    def search_space(self, tuning_cfg: dict) -> tuple[dict, dict]:
+    def search_space(self, tuning: TuningConfig) -> tuple[dict, dict]:
         """(start_log10, bounds_log10) of the search, from the tuning section."""
 
     def design_model(self, mpc: dict, lpv_table: pd.DataFrame | None, lpv_source: str
@@ -66,22 +68,22 @@ def region_mpc(family: str, region: int, weights: MPCWeights, single_region: Reg
 
 class MPCFamily:
     """One of the study's MPCs: searches the parameters of
-    airpath.tuning.experiment.mpc_weights (tuning_cfg's "search" section; the error scales
+    airpath.tuning.experiment.mpc_weights (tuning.search: start and bounds; the error scales
     x_egr_scale [1/(-)] and p_im_scale_bar [bar]) on its model's LPV table."""
 
-    def __init__(self, name: str, tuning_cfg: dict):
+    def __init__(self, name: str, tuning: TuningConfig):
         self.name = name
         self.model = CONTROLLERS[name].model
-        self.x_egr_scale = tuning_cfg["x_egr_scale"]
-        self.p_im_scale_bar = tuning_cfg["p_im_scale_bar"]
+        self.x_egr_scale = tuning.need("x_egr_scale")
+        self.p_im_scale_bar = tuning.need("p_im_scale_bar")
 
     def weights(self, values: dict[str, float]) -> MPCWeights:
         """The MPC weights of the search values."""
         return mpc_weights(values, self.x_egr_scale, self.p_im_scale_bar)
 
-    def search_space(self, tuning_cfg: dict) -> tuple[dict, dict]:
-        search = tuning_cfg["search"]
-        return search["start_log10"], search["bounds_log10"]
+    def search_space(self, tuning: TuningConfig) -> tuple[dict, dict]:
+        space = tuning.need("mpc_space")
+        return space.start_log10, space.bounds_log10
 
     def design_model(self, mpc: dict, lpv_table: pd.DataFrame | None, lpv_source: str
                      ) -> tuple[LPVModel, MPCConfig]:
@@ -106,19 +108,19 @@ class MPCFamily:
 
 
 class PIFamily:
-    """The PI baseline: searches the gains kp_vgt, ki_vgt, kp_egr, ki_egr (tuning_cfg's "pi"
-    section) within the mpc section's input bounds u_min, u_max [%]; no model."""
+    """The PI baseline: searches the gains kp_vgt, ki_vgt, kp_egr, ki_egr (tuning.pi)
+    within the mpc section's input bounds u_min, u_max [%]; no model."""
 
     name = "pi"
     model = "pi"
 
-    def __init__(self, name: str = "pi", tuning_cfg: dict | None = None):
+    def __init__(self, name: str = "pi", tuning: TuningConfig | None = None):
         """Nothing to read: the gains are the search values themselves (the signature is
         FAMILIES' common one)."""
 
-    def search_space(self, tuning_cfg: dict) -> tuple[dict, dict]:
-        pi = tuning_cfg["pi"]
-        return pi["start_log10"], pi["bounds_log10"]
+    def search_space(self, tuning: TuningConfig) -> tuple[dict, dict]:
+        space = tuning.need("pi_space")
+        return space.start_log10, space.bounds_log10
 
     def design_model(self, mpc: dict, lpv_table: pd.DataFrame | None, lpv_source: str
                      ) -> tuple[None, None]:
@@ -141,13 +143,13 @@ class PIFamily:
 
 
 # The tuned families by controller name: the study's three MPCs (one per model) and the PI.
-FAMILIES: dict[str, Callable[[str, dict], TunedFamily]] = {
+FAMILIES: dict[str, Callable[[str, TuningConfig], TunedFamily]] = {
     **dict.fromkeys(STUDY_MPCS, MPCFamily), "pi": PIFamily}
 
 
-def tuned_family(name: str, tuning_cfg: dict) -> TunedFamily:
-    """The family of the tuned controller ``name`` (a key of FAMILIES) with the tuning section
-    ``tuning_cfg``; InputError for another name."""
+def tuned_family(name: str, tuning: TuningConfig) -> TunedFamily:
+    """The family of the tuned controller ``name`` (a key of FAMILIES) with the job's tuning
+    config; InputError for another name."""
     if name not in FAMILIES:
         raise InputError("tune_pair", "family", f"one of {tuple(FAMILIES)}", name)
-    return FAMILIES[name](name, tuning_cfg)
+    return FAMILIES[name](name, tuning)

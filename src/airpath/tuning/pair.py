@@ -22,7 +22,7 @@ from airpath.engine.torque import OperatingMaps
 from airpath.lpv import LPVModel
 from airpath.mpc import MPCConfig
 from airpath.regions import OperatingPoint, RegionTable, region_at, representative_points
-from airpath.tuning.cycle_score import CycleObjectiveConfig
+from airpath.tuning.config import TuningConfig
 from airpath.tuning.experiment import (
     STEP_DIRECTIONS,
     limits_at,
@@ -52,16 +52,16 @@ def single_region_table(regions: RegionTable, region: int) -> RegionTable:
 class RegionCandidates:
     """Callable: the search's values {name: linear value} -> the candidate controller.
 
-    MPC families take the parameters of airpath.tuning.experiment.mpc_weights (tuning_cfg's
+    MPC families take the parameters of airpath.tuning.experiment.mpc_weights (tuning's
     x_egr_scale, p_im_scale_bar); "pi" takes the gains kp_vgt, ki_vgt, kp_egr, ki_egr
     (airpath.tuning.families). mpc: the config's mpc section (for the PI only u_min, u_max [%]
     are read).
     """
 
-    def __init__(self, family: str, region: int, regions: RegionTable, tuning_cfg: dict,
+    def __init__(self, family: str, region: int, regions: RegionTable, tuning: TuningConfig,
                  mpc: dict, dt_s: float, lpv: LPVModel | None = None,
                  mpc_cfg: MPCConfig | None = None):
-        self.family = tuned_family(family, tuning_cfg)
+        self.family = tuned_family(family, tuning)
         self.region = int(region)
         self.regions = single_region_table(regions, region)   # once, not per candidate
         self.mpc = mpc
@@ -110,30 +110,30 @@ def certificate_columns(candidates: RegionCandidates, values: dict[str, float], 
 
 def tune_pair(family: str, region: int, *, params: EngineParams, maps: OperatingMaps,
               regions: RegionTable, cycle: pd.DataFrame, limits: pd.DataFrame,
-              tuning_cfg: dict, numerics: dict, mpc: dict,
+              tuning: TuningConfig, numerics: dict, mpc: dict,
               lpv_table: pd.DataFrame | None = None, lpv_source: str = "LPV table",
               cycle_limit: pd.DataFrame | None = None,
               log: logging.Logger | None = None) -> dict:
     """The row of one (family, region) calibration.
 
     family: "mpc_A" | "mpc_B" | "mpc_C" (needs lpv_table, the model's LPV artefact) or "pi".
-    cycle: the tuning cycle's trajectory; limits: the region's response limits; tuning_cfg:
-    the family's tuning section (start_log10 and bounds_log10 under "search" for the MPC, "pi"
-    for the PI); numerics: dt_control_s [s], substeps; mpc: the config's mpc section (for the
+    cycle: the tuning cycle's trajectory; limits: the region's response limits; tuning: the
+    family's tuning config (its search space: tuning.search for the MPC, tuning.pi for the
+    PI); numerics: dt_control_s [s], substeps; mpc: the config's mpc section (for the
     PI its bounds u_min, u_max, x_min, x_max); cycle_limit: the plant's causal limit over the
     calibration segment (airpath.tuning.cycle_limits), the travel reference of the windows
     (None: feed-forward only's). A region without a grid node keeps the start values
     (empty_region_row).
     """
     log = log or logging.getLogger(__name__)
-    tun, dt, substeps = tuning_cfg, numerics["dt_control_s"], numerics["substeps"]
-    points = representative_points(regions, region, tun["points_per_region"])
+    tun, dt, substeps = tuning, numerics["dt_control_s"], numerics["substeps"]
+    points = representative_points(regions, region, tun.need("points_per_region"))
     fam = tuned_family(family, tun)
     start, bounds = fam.search_space(tun)
     lpv, cfg = fam.design_model(mpc, lpv_table, lpv_source)
     candidates = RegionCandidates(family, region, regions, tun, mpc, dt, lpv, cfg)
     model = fam.model
-    slowest_mode_s = tun["certificate"]["slowest_mode_s"]
+    slowest_mode_s = tun.need("slowest_mode_s")
 
     if not points:
         log.info("region %d has no grid point: nothing to tune, start values kept", region)
@@ -155,7 +155,7 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
 
     # disjoint from the closed loop's evaluation window: checked in check_config, so that
     # moving that window reruns no calibration
-    cycle_cfg = CycleObjectiveConfig.from_config(tun["cycle"])
+    cycle_cfg = tun.need("cycle")
     region_of_sample = region_at(cycle["speed_rpm"].to_numpy(float),
                                  cycle["fuel_mm3"].to_numpy(float), regions)
     windows = prepare_cycle_windows(params, cycle, region_of_sample, region, cycle_cfg, dt,
