@@ -137,19 +137,20 @@ def test_a_model_exchange_only_fmu_is_rejected(fmu_file, tmp_path):
         engine_of(example_section(bad))
 
 
-def test_a_missing_mapped_variable_is_rejected(fmu_file):
+@pytest.mark.parametrize("signal, variable, message", [
+    # a mapped variable the FMU does not have
+    ("x_egr", "intake_manifold.egr_fraction_typo",
+     r"engine\.fmu: field 'intake_manifold\.egr_fraction_typo': expected a variable of the FMU "
+     r"\(output x_egr\)"),
+    # an input mapped to one of the FMU's outputs
+    ("u_egr_pct", "engine.torque",
+     r"engine\.fmu: field 'engine\.torque': expected causality input \(input u_egr_pct\), "
+     r"got 'output'"),
+])
+def test_a_wrongly_mapped_variable_is_rejected(fmu_file, signal, variable, message):
     sec = example_section(fmu_file)
-    sec["variables"]["x_egr"] = "intake_manifold.egr_fraction_typo"
-    with pytest.raises(InputError, match=r"engine\.fmu: field 'intake_manifold\.egr_fraction_"
-                                         r"typo': expected a variable of the FMU \(output x_egr\)"):
-        engine_of(sec)
-
-
-def test_an_input_mapped_to_an_output_is_rejected(fmu_file):
-    sec = example_section(fmu_file)
-    sec["variables"]["u_egr_pct"] = "engine.torque"
-    with pytest.raises(InputError, match=r"engine\.fmu: field 'engine\.torque': expected "
-                                         r"causality input \(input u_egr_pct\), got 'output'"):
+    sec["variables"][signal] = variable
+    with pytest.raises(InputError, match=message):
         engine_of(sec)
 
 

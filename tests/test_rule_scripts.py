@@ -6,9 +6,10 @@ from pathlib import Path
 
 RULES = Path(__file__).parents[1] / "workflow" / "rules"
 # rule -> the rule whose script it runs (the same job: the causal cycle limit over the
-# calibration's segment, the PI's calibration, the response limit at the tip-in/out point)
+# calibration's segment, the PI's calibration, the response limit at the tip-in/out point, the
+# tip-in/out of feed-forward only and the PI)
 SHARED = {"tuning_cycle_limit": "cycle_limit", "tune_pi": "tune_pair",
-          "response_limits_tip": "response_limits"}
+          "response_limits_tip": "response_limits", "tip_in_out_baselines": "tip_in_out"}
 
 
 def rule_scripts() -> dict[str, str]:

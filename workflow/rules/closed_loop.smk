@@ -99,6 +99,7 @@ rule tip_in_out:
     params:
         **plant_params(),
         mpc=mpc_params(),
+        controllers=list(study.STUDY_MPCS),
         tip=canonical(config["closed_loop"]["tip_in_out"]),
         desired=canonical(config["tuning"]["desired"]),
         spec=canonical(config["tuning"]["spec"]),
@@ -128,6 +129,7 @@ rule tip_in_out_baselines:
     params:
         **plant_params(),
         mpc=input_bounds(),
+        controllers=["ff_only", "pi"],
         tip=canonical(config["closed_loop"]["tip_in_out"]),
         desired=canonical(config["tuning"]["desired"]),
         spec=canonical(config["tuning"]["spec"]),
@@ -138,7 +140,7 @@ rule tip_in_out_baselines:
     conda:
         "../envs/airpath.yaml"
     script:
-        "../scripts/tip_in_out_baselines.py"
+        "../scripts/tip_in_out.py"
 
 
 rule figure_closed_loop:

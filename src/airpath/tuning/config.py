@@ -35,6 +35,23 @@ class StepExperiment:
 
 
 @dataclass(frozen=True)
+class TipInOut:
+    """The tip-in and tip-out (config closed_loop.tip_in_out): fuel fuel_low_mm3 -> fuel_high_mm3
+    and back [mm^3/cycle] at speed_rpm [rpm], t_before_s of steady operation, t_after_s of
+    response [s]."""
+
+    speed_rpm: float
+    fuel_low_mm3: float
+    fuel_high_mm3: float
+    t_before_s: float
+    t_after_s: float
+
+    @classmethod
+    def from_config(cls, section: Mapping) -> TipInOut:
+        return cls(**section)
+
+
+@dataclass(frozen=True)
 class SearchSpace:
     """A search's start and bounds in log10 of each parameter {name: value} and {name: (lo, hi)};
     the parameters are searched in start_log10's order."""

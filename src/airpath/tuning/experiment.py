@@ -24,7 +24,7 @@ from airpath.engine.torque import OperatingMaps, cycle_window
 from airpath.metrics import StepMetrics, step_metrics_from_table
 from airpath.mpc import MPCWeights
 from airpath.regions import OperatingPoint
-from airpath.tuning.config import StepExperiment, TuningConfig
+from airpath.tuning.config import StepExperiment, TipInOut, TuningConfig
 from airpath.tuning.cycle_score import (
     choose_windows,
     cycle_score,
@@ -110,6 +110,18 @@ def tip_in_out_runs(params: EngineParams, steps, controllers: dict[str, Callable
             df.insert(0, "controller", name)
             runs.append(df)
     return pd.concat(runs, ignore_index=True), metrics
+
+
+def tip_in_out_experiment(params: EngineParams, maps: OperatingMaps, tip: TipInOut,
+                          desired_cfg: dict, controllers: dict[str, Callable[[], Controller]],
+                          dt_s: float, substeps: int) -> tuple[pd.DataFrame, dict]:
+    """The tip-in/out of ``tip`` for every controller (name -> a function building a fresh
+    one), scored against the desired responses of ``desired_cfg`` ({output: {tau_s,
+    overshoot_pct}}): `tip_in_out_runs`' (runs, metrics)."""
+    steps = tip_in_out_steps(params, maps, tip.speed_rpm, tip.fuel_low_mm3, tip.fuel_high_mm3,
+                             tip.t_before_s, tip.t_after_s, dt_s)
+    return tip_in_out_runs(params, steps, controllers, dt_s, substeps,
+                           desired_responses(desired_cfg, dt_s))
 
 
 def step_cases(params: EngineParams, maps: OperatingMaps, points: list[OperatingPoint],
