@@ -27,6 +27,20 @@ def params(config):
 
 
 @pytest.fixture(scope="session")
+def make_maps(params, config):
+    """make_maps(speeds_rpm, fuels_mm3): the OperatingMaps of the default set-points on that
+    small grid (a few seconds)."""
+    from airpath.engine.maps import SetpointSpec, build_setpoint_maps
+    from airpath.engine.torque import OperatingMaps
+
+    def make(speeds_rpm, fuels_mm3):
+        return OperatingMaps(build_setpoint_maps(params, np.array(speeds_rpm, float),
+                                                 np.array(fuels_mm3, float),
+                                                 SetpointSpec.from_config(config["setpoints"])))
+    return make
+
+
+@pytest.fixture(scope="session")
 def maps_table(params, config):
     """The set-point maps of the default config on the full grid (about 5 s)."""
     from airpath.engine.maps import SetpointSpec, build_setpoint_maps

@@ -40,15 +40,9 @@ BOUNDS = ([0.0, 0.0], [100.0, 100.0])
 
 
 @pytest.fixture(scope="module")
-def maps(params, config):
+def maps(make_maps):
     """Set-point maps on a 2 x 3 grid around 2000 rpm / 40 mm^3 (a few seconds)."""
-    from airpath.engine.maps import SetpointSpec, build_setpoint_maps
-    from airpath.engine.torque import OperatingMaps
-
-    steady = build_setpoint_maps(params, np.array([1600.0, 2400.0]),
-                                 np.array([30.0, 40.0, 50.0]),
-                                 SetpointSpec.from_config(config["setpoints"]))
-    return OperatingMaps(steady)
+    return make_maps([1600.0, 2400.0], [30.0, 40.0, 50.0])
 
 
 def trajectory(maps, speed, fuel) -> pd.DataFrame:

@@ -28,15 +28,9 @@ COARSE = dict(block_s=0.2, fine_s=1.0, growth=2.0, max_block_s=1.0, max_iteratio
 
 
 @pytest.fixture(scope="module")
-def maps(params, config):
+def maps(make_maps):
     """Set-point maps on a 2 x 3 grid around 2400 rpm / 40 mm^3 (a few seconds)."""
-    from airpath.engine.maps import SetpointSpec, build_setpoint_maps
-    from airpath.engine.torque import OperatingMaps
-
-    steady = build_setpoint_maps(params, np.array([2000.0, 2400.0]),
-                                 np.array([30.0, 40.0, 50.0]),
-                                 SetpointSpec.from_config(config["setpoints"]))
-    return OperatingMaps(steady)
+    return make_maps([2000.0, 2400.0], [30.0, 40.0, 50.0])
 
 
 @pytest.fixture(scope="module")
