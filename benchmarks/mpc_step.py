@@ -3,7 +3,7 @@
     python benchmarks/mpc_step.py [--lpv PATH.parquet] [--steps 3000] [--sweep-weights 200]
                                   [--sweep-steps 40] [--refresh-tol 0.1] [--exact-check 300]
                                   [--noise] [--seed 0] [--only-main] [--against-osqp]
-                                  [--osqp KEY=VALUE ...]
+                                  [--osqp KEY=VALUE ...] [--active-set-iterations N]
 
 The controller is configured as the study runs it: MPCConfig.from_config(config.yaml's `mpc`
 section) (structure `delayed`, Kalman estimate, Model C's fuel as a measured disturbance, the
@@ -489,6 +489,9 @@ def main(argv=None):
     ap.add_argument("--only-main", action="store_true",
                     help="the timed main loop only (no baseline, sweep or shortcut)")
     ap.add_argument("--osqp", nargs="*", metavar="KEY=VALUE", help="OSQP setting overrides")
+    ap.add_argument("--active-set-iterations", type=int, default=None,
+                    help="mpc.active_set_iterations instead of the config's (0: OSQP on every "
+                         "constrained step)")
     ap.add_argument("--against-osqp", action="store_true",
                     help="the main loop again with OSQP on every constrained step (baseline "
                          "osqp_constrained_steps; also with --only-main)")
@@ -501,6 +504,8 @@ def main(argv=None):
     osqp_over = parse_osqp(args.osqp)
     if osqp_over:
         cfg = cfg.with_osqp(**osqp_over)
+    if args.active_set_iterations is not None:
+        cfg = replace(cfg, active_set_iterations=args.active_set_iterations)
     if args.lpv:
         import pandas as pd
 

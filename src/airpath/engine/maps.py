@@ -33,6 +33,10 @@ from airpath.engine.steady_state import (
 from airpath.errors import InputError
 from airpath.units import PA_PER_BAR
 
+# The grid's corners in _corners' order (low/high speed x low/high fuel), as the spec names them.
+CORNERS = ("low_speed_low_fuel", "low_speed_high_fuel", "high_speed_low_fuel",
+           "high_speed_high_fuel")
+
 
 @dataclass(frozen=True)
 class SetpointSpec:
@@ -77,12 +81,7 @@ class SetpointSpec:
             raise InputError(
                 src, "vgt_min_pct/vgt_max_pct", "0 <= vgt_min_pct < vgt_max_pct <= 100"
             )
-        for name in (
-            "vgt_closed_low_speed_low_fuel_pct",
-            "vgt_closed_low_speed_high_fuel_pct",
-            "vgt_closed_high_speed_low_fuel_pct",
-            "vgt_closed_high_speed_high_fuel_pct",
-        ):
+        for name in (f"vgt_closed_{c}_pct" for c in CORNERS):
             v = getattr(self, name)
             if not self.vgt_min_pct <= v <= self.vgt_max_pct:
                 raise InputError(
@@ -103,32 +102,20 @@ def _corners(speed_rpm, fuel_mm3, speed_grid, fuel_grid, ll, lh, hl, hh) -> np.n
     return (1 - s) * (1 - f) * ll + (1 - s) * f * lh + s * (1 - f) * hl + s * f * hh
 
 
+def _spec_corners(spec: SetpointSpec, name: str) -> list[float]:
+    """The spec's four corner values of ``name`` ("vgt_closed_{}_pct": {} the corner)."""
+    return [getattr(spec, name.format(c)) for c in CORNERS]
+
+
 def vgt_schedule(spec: SetpointSpec, speed_rpm, fuel_mm3, speed_grid, fuel_grid) -> np.ndarray:
     """VGT position [% closed] of the base calibration."""
-    return _corners(
-        speed_rpm,
-        fuel_mm3,
-        speed_grid,
-        fuel_grid,
-        spec.vgt_closed_low_speed_low_fuel_pct,
-        spec.vgt_closed_low_speed_high_fuel_pct,
-        spec.vgt_closed_high_speed_low_fuel_pct,
-        spec.vgt_closed_high_speed_high_fuel_pct,
-    )
+    return _corners(speed_rpm, fuel_mm3, speed_grid, fuel_grid,
+                    *_spec_corners(spec, "vgt_closed_{}_pct"))
 
 
 def egr_rate_target(spec: SetpointSpec, speed_rpm, fuel_mm3, speed_grid, fuel_grid) -> np.ndarray:
     """Desired EGR rate [-] before the lambda floor and the EGR valve's margin apply."""
-    return _corners(
-        speed_rpm,
-        fuel_mm3,
-        speed_grid,
-        fuel_grid,
-        spec.x_egr_low_speed_low_fuel,
-        spec.x_egr_low_speed_high_fuel,
-        spec.x_egr_high_speed_low_fuel,
-        spec.x_egr_high_speed_high_fuel,
-    )
+    return _corners(speed_rpm, fuel_mm3, speed_grid, fuel_grid, *_spec_corners(spec, "x_egr_{}"))
 
 
 def _egr_for(params, speed, fuel, vgt, target_fn, lo, hi, cache, starts):

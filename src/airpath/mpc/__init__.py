@@ -1,7 +1,7 @@
 """Rate-based LPV MPC of the study (Section III, problem "modified MPC") solved with OSQP.
 
     from airpath.mpc import MPCConfig, MPCWeights, RateBasedMPC
-    mpc = RateBasedMPC(lpv, MPCConfig.from_config(cfg["mpc"]), MPCWeights(...))
+    mpc = RateBasedMPC(lpv, MPCConfig.from_config(mpc_section), MPCWeights(...))
     mpc.reset(x0, u0, u_ff0)
     u_k, diag = mpc.step(x_k, r_k, u_ff_k, speed_rpm, fuel_mm3)
 """

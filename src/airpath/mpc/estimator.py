@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from airpath.errors import InputError
+from airpath.errors import InputError, nested_section
 
 ESTIMATORS = ("kalman", "difference")
 
@@ -53,17 +53,7 @@ class EstimatorConfig:
 
     @classmethod
     def from_config(cls, d, source: str = "config mpc.estimator") -> EstimatorConfig:
-        if isinstance(d, EstimatorConfig):
-            return d
-        if d is None:
-            return cls()
-        if not isinstance(d, dict):
-            raise InputError("config mpc", "estimator", "a mapping", d)
-        known = {"kind", "measurement_std", "process_std"}
-        for k in d:
-            if k not in known:
-                raise InputError(source, k, f"one of {sorted(known)}", "unknown key")
-        return cls(**d)
+        return nested_section(cls, d, source, "config mpc", "estimator")
 
 
 @njit(cache=True)

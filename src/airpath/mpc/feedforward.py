@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from airpath.errors import InputError
+from airpath.errors import InputError, nested_section
 from airpath.mpc.dare import dare_sda
 from airpath.mpc.kernels import interp_model
 from airpath.mpc.layout import RateLayout
@@ -71,17 +71,7 @@ class FeedforwardConfig:
 
     @classmethod
     def from_config(cls, d, source: str = SOURCE) -> FeedforwardConfig:
-        if isinstance(d, FeedforwardConfig):
-            return d
-        if d is None:
-            return cls()
-        if not isinstance(d, dict):
-            raise InputError("config mpc", "feedforward", "a mapping", d)
-        known = set(cls.__dataclass_fields__)
-        for k in d:
-            if k not in known:
-                raise InputError(source, k, f"one of {sorted(known)}", "unknown key")
-        return cls(**d)
+        return nested_section(cls, d, source, "config mpc", "feedforward")
 
 
 def deviation_model(layout: RateLayout, theta, maps=None) -> tuple[np.ndarray, np.ndarray]:
