@@ -20,7 +20,7 @@ from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.mpc.active_set import active_pattern, active_set_solve, clip_pattern
 from airpath.mpc.config import MPCConfig, MPCWeights
-from airpath.mpc.estimator import input_term, kf_correct, kf_predict, transition
+from airpath.mpc.estimator import input_term, kf_correct, transition
 from airpath.mpc.kernels import (
     affine_into,
     fill_rhs,
@@ -30,13 +30,12 @@ from airpath.mpc.kernels import (
     preview_moves,
     reference_stages,
     refresh_values,
-    shift_history,
     stage_state_bounds,
 )
 from airpath.mpc.layout import RateLayout
 from airpath.mpc.qp import qp_structure
 from airpath.mpc.solver import OSQPHotPath
-from airpath.mpc.step_kernels import finish_step, plan_start
+from airpath.mpc.step_kernels import finish_step, plan_start, remember
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 _RESCALE_LOG = math.log(4.0)   # re-scale the cost when it is off by more than this factor
@@ -334,7 +333,7 @@ class RateBasedMPC:
     # -- estimate and memory ------------------------------------------------------------------
     def _estimate(self, y):
         """Measurement update of eta with y_k (2,)."""
-        if self.cfg.estimator.kind == "kalman":
+        if self._kalman:
             kf_correct(self._eta, self._P_eta, y, self._r_v)
         else:   # the study's: x_hat = y_k, dx_hat = y_k - y_{k-1} (older lags shift)
             self._eta[4:] = self._eta[2:-2].copy()
@@ -350,10 +349,8 @@ class RateBasedMPC:
 
     def _remember(self, u_k, u_bar, u_ff_k, df0, x_k):
         """Shift the move and fuel registers and predict eta_{k+1} with the model at rho_k."""
-        shift_history(self._du_hist, u_k - u_bar, self._df_hist, df0)
-        if self.cfg.estimator.kind == "kalman":
-            kf_predict(self._eta, self._P_eta, self._phi, self.layout.na, self._reg_q,
-                       self._reg_l, self._du_hist, self._df_hist, self._q_w)
+        remember(u_k, u_bar, self._du_hist, self._df_hist, df0, self._kalman, self._eta,
+                 self._P_eta, self._phi, self.layout.na, self._reg_q, self._reg_l, self._q_w)
         self._u_prev = u_k
         self._uff_prev = u_ff_k
         if x_k is not None:
@@ -466,6 +463,7 @@ class RateBasedMPC:
                 self._cost_scale = c_new
                 affine_into(*q.P_map, self._psi * c_new, self._Px)
                 self._solver.update_mat(self._Px, self._Ax)
+            self._q[q.ie:] = self._lin_sx * self._cost_scale
             mode = self.cfg.warm_start
             solved = duals = False
             if mode == "lqr" and exact:
@@ -475,11 +473,9 @@ class RateBasedMPC:
                 self.lqr_exact += 1
                 z, y = self._z_ws, self._y_ws
                 solved = duals = True
-            else:
-                self._q[q.ie:] = self._lin_sx * self._cost_scale
-            if (not solved and mode == "lqr" and self._as_iter > 0 and lay.n_preview == 0
-                    and math.isfinite(cost) and self._z_ws[q.ie] <= 0.0
-                    and self._z_ws[q.ie + 1] <= 0.0):
+            elif (mode == "lqr" and self._as_iter > 0 and lay.n_preview == 0
+                  and math.isfinite(cost) and self._z_ws[q.ie] <= 0.0
+                  and self._z_ws[q.ie + 1] <= 0.0):
                 # The rollout clipped an input and crossed no state bound: the last step's
                 # active set (else the rollout's clips), corrected by a few active-set solves,
                 # is usually the QP's (docs/mpc-active-set-step.md). A set that passes the
@@ -533,9 +529,9 @@ class RateBasedMPC:
             u_k = np.empty(2)
             ok, n_u, n_x = finish_step(
                 duals, z, y, z_out, y_out, self._Px, q.P_indices, q.P_indptr, self._Ax,
-                q.A_indices, q.A_indptr, self._q, self._lin_sx, self._cost_scale, q.ix, q.iu,
-                q.iv, q.ie, q.r_dyn, q.r_def, self.N, sc.su, sc.sx, u_bar, self._su_lo,
-                self._su_hi, sx_lo, sx_hi, self.cfg.active_tol, self._plan_new, self._eps,
+                q.A_indices, q.A_indptr, self._q, q.ix, q.iu, q.iv, q.ie, q.r_dyn, q.r_def,
+                self.N, sc.su, sc.sx, u_bar, self._su_lo, self._su_hi, sx_lo, sx_hi,
+                self.cfg.active_tol, self._plan_new, self._eps,
                 self._lo, self._hi, u_k, self._du_hist, self._df_hist, df0, self._kalman,
                 self._eta, self._P_eta, self._phi, lay.na, self._reg_q, self._reg_l, self._q_w)
         if not ok:

@@ -3,13 +3,14 @@ and array expressions, as two calls (docs/mpc-step-kernels.md).
 
 `plan_start` builds the QP's values of a step without preview and writes the saturated LQR
 plan; `finish_step` takes a solution (the exact LQR plan, an active-set plan or OSQP's),
-unscales it, applies the clipped first move and shifts the controller's memory. Both call the
-kernels of `airpath.mpc.kernels` and `airpath.mpc.estimator` in the order the step did, so the
-arithmetic (and every result) is the same.
+unscales it, applies the clipped first move and shifts the controller's memory (`remember`,
+also the fallback's). Both call the kernels of `airpath.mpc.kernels` and `airpath.mpc.estimator`
+in the order the step did, so the arithmetic (and every result) is the same.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from airpath.mpc.estimator import kf_predict
@@ -54,21 +55,19 @@ def plan_start(eta, r_k, u_bar, du_hist, df_hist, df0, na, L0, L1, L_f, w, phi, 
 
 @njit(cache=True)
 def finish_step(duals, z_src, y_src, z_out, y_out, Px, P_indices, P_indptr, Ax, A_indices,
-                A_indptr, q, lin_sx, cost_scale, ix, iu, iv, ie, r_dyn, r_def, N, su, sx, u_bar,
-                su_lo, su_hi, sx_lo, sx_hi, tol, plan, eps, lo, hi, u_k, du_hist, df_hist, df0,
-                kalman, eta, P_eta, theta, na, reg_q, reg_l, q_w):
+                A_indptr, q, ix, iu, iv, ie, r_dyn, r_def, N, su, sx, u_bar, su_lo, su_hi,
+                sx_lo, sx_hi, tol, plan, eps, lo, hi, u_k, du_hist, df_hist, df0, kalman, eta,
+                P_eta, theta, na, reg_q, reg_l, q_w):
     """Apply a solution z_src (n,), y_src (m,) (scaled, the QP's own).
 
-    duals: z_src is the exact LQR plan, whose duals are written into y_src here (the slack's
-    q set to lin_sx * cost_scale first). Copies the solution into z_out, y_out (what the next
+    duals: z_src is the exact LQR plan, whose duals are written into y_src here (q's slack
+    entries already at the cost scale). Copies the solution into z_out, y_out (what the next
     step's warm start reads), writes plan (N, 2) [%] and eps (2,) (`read_solution`), and when
-    the solution is finite u_k (2,) = u_bar + du_0 clipped to [lo, hi] [%], the move registers
-    and, with kalman, eta and P_eta predicted to the next step. Returns read_solution's
+    the solution is finite u_k (2,) = u_bar + du_0 clipped to [lo, hi] [%] and the memory one
+    step on (`remember`). Returns read_solution's
     (finite, active input rows, active state rows).
     """
     if duals:
-        q[ie] = lin_sx[0] * cost_scale
-        q[ie + 1] = lin_sx[1] * cost_scale
         exact_duals(Px, P_indices, P_indptr, Ax, A_indices, A_indptr, z_src, q, ix, iu, iv,
                     ie, r_dyn, r_def, y_src)
     z_out[:] = z_src
@@ -77,13 +76,23 @@ def finish_step(duals, z_src, y_src, z_out, y_out, Px, P_indices, P_indptr, Ax, 
                                  tol, plan, eps)
     if not ok:
         return ok, n_u, n_x
-    dv = u_k.copy()
     for c in range(2):
         v = u_bar[c] + plan[0, c]
         v = v if v >= lo[c] else lo[c]        # np.maximum, then np.minimum (v is finite)
         u_k[c] = v if v <= hi[c] else hi[c]
+    remember(u_k, u_bar, du_hist, df_hist, df0, kalman, eta, P_eta, theta, na, reg_q, reg_l,
+             q_w)
+    return ok, n_u, n_x
+
+
+@njit(cache=True)
+def remember(u_k, u_bar, du_hist, df_hist, df0, kalman, eta, P_eta, theta, na, reg_q, reg_l,
+             q_w):
+    """The controller's memory one step on: the move registers shifted with u_k - u_bar (2,)
+    [%] and the fuel change df0, and with kalman eta, P_eta predicted with the model theta."""
+    dv = np.empty(2)
+    for c in range(2):
         dv[c] = u_k[c] - u_bar[c]
     shift_history(du_hist, dv, df_hist, df0)
     if kalman:
         kf_predict(eta, P_eta, theta, na, reg_q, reg_l, du_hist, df_hist, q_w)
-    return ok, n_u, n_x
