@@ -30,7 +30,7 @@ def main() -> None:
     ap.add_argument("--runs", nargs="+", default=["ff", "0:50", "0.5:50", "1:50", "0:100", "2:100"])
     args = ap.parse_args()
     from airpath.closed_loop import run_closed_loop
-    from airpath.control.factory import controller_from_tables
+    from airpath.control.factory import ControllerConfig, controller_from_tables
     from airpath.engine.params import EngineParams
     from airpath.engine.torque import cycle_window
     from airpath.io import read_parquet
@@ -48,11 +48,12 @@ def main() -> None:
     for run in args.runs:
         pv, n = run.split(":") if run != "ff" else ("nan", "0")
         if run == "ff":
-            ctl = controller_from_tables("ff_only", mpc=cfg["mpc"], dt_s=dt)
+            ctl = controller_from_tables("ff_only", config=ControllerConfig(), dt_s=dt)
         else:
             mpc = {**cfg["mpc"], "dt_s": dt, "preview_s": float(pv), "horizon": int(n)}
             name = "mpc_A_preview" if float(pv) > 0 else "mpc_A"
-            ctl = controller_from_tables(name, mpc=mpc, dt_s=dt, **tables)
+            ctl = controller_from_tables(name, config=ControllerConfig.from_config(mpc), dt_s=dt,
+                                             **tables)
         df = run_closed_loop(params, traj, ctl, dt, sub)
         t = df.solve_time_ms.to_numpy()
         inner = getattr(ctl, "mpc", None)

@@ -160,3 +160,18 @@ def test_inverse_steady_state_recovers_actuators(params):
     found = actuators_for_targets(params, 2200, 50, truth.p_im_bar, truth.x_egr, guess)
     assert found.u_egr_pct == pytest.approx(27.0, abs=1e-6)
     assert found.u_vgt_pct == pytest.approx(62.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("section, field", [
+    ({"dt_control_s": 0.02}, "substeps"),                         # missing
+    ({"dt_control_s": 0.0, "substeps": 4}, "dt_control_s"),       # not > 0
+    ({"dt_control_s": 0.02, "substeps": 2.5}, "substeps"),        # not an integer
+    ({"dt_control_s": 0.02, "substeps": 4, "rk": 4}, "rk"),       # unknown
+])
+def test_numerics_name_the_bad_field(section, field):
+    from airpath.engine.simulate import Numerics
+
+    assert Numerics.from_config({"dt_control_s": 0.02, "substeps": 4}) == Numerics(0.02, 4)
+    with pytest.raises(InputError) as exc:
+        Numerics.from_config(section, source="cfg.yaml: numerics")
+    assert exc.value.source == "cfg.yaml: numerics" and exc.value.field == field

@@ -90,6 +90,7 @@ def _validation() -> pd.DataFrame:
 
 
 def _closed_loop() -> pd.DataFrame:
+    from airpath.bounds import ControlBounds
     from airpath.report.tables import closed_loop_table
 
     n = 50
@@ -99,7 +100,7 @@ def _closed_loop() -> pd.DataFrame:
                         "fallback": False, "slack": 0.0, "u_egr_pct": 30.0 + t,
                         "u_vgt_pct": 60.0})
     names = ("mpc_A", "mpc_B", "mpc_C", "mpc_C_fuel_off", "ff_only", "pi")
-    bounds = {"x_min": [0.8, 0.0], "x_max": [4.0, 0.5], "u_min": [0, 0], "u_max": [100, 100]}
+    bounds = ControlBounds((0.0, 0.0), (100.0, 100.0), (0.8, 0.0), (4.0, 0.5))
     return closed_loop_table("whtc", {k: run for k in names}, bounds)
 
 

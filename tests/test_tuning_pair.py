@@ -6,8 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from airpath.bounds import ControlBounds
+from airpath.control.factory import ControllerConfig
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.control.pi import GainScheduledPI, PIGains
+from airpath.engine.simulate import Numerics
 from airpath.errors import InputError
 from airpath.mpc import MPCConfig
 from airpath.mpc.synthetic import synthetic_lpv
@@ -28,7 +31,7 @@ TABLE = RegionTable(SPEEDS, FUELS, [[1, 2, 3], [1, 2, 3], [4, 5, 6]])
 TUNING_SECTION = {"x_egr_scale": 10.0, "p_im_scale_bar": 0.1}
 TUNING = TuningConfig.from_config(TUNING_SECTION)
 NONE = TuningConfig()   # a section without the MPC scales
-BOUNDS = {"u_min": [0.0, 0.0], "u_max": [100.0, 100.0]}
+BOUNDS = ControllerConfig(bounds=ControlBounds((0.0, 0.0), (100.0, 100.0)))
 VALUES = {"x_egr_priority": 0.5, "r_egr": 2.0, "r_vgt": 0.5}
 GAINS = {"kp_vgt": 20.0, "ki_vgt": 60.0, "kp_egr": 80.0, "ki_egr": 200.0}
 
@@ -58,7 +61,8 @@ def drive(ctl, lpv, n=12):
 def test_mpc_candidate_is_the_one_weight_set_everywhere():
     lpv = synthetic_lpv(3, 3, seed=3)
     cfg = MPCConfig()
-    cand = RegionCandidates("mpc_B", 2, TABLE, TUNING, BOUNDS, 0.02, lpv, cfg)
+    cand = RegionCandidates("mpc_B", 2, TABLE, TUNING, ControllerConfig(cfg, cfg.bounds), 0.02,
+                            lpv)
     ctl = cand(VALUES)
     assert ctl.name == "mpc_B" and ctl.weights == {2: mpc_weights(VALUES, 10.0, 0.1)}
     direct = RegionScheduledMPC("mpc_B", lpv, cfg, {2: mpc_weights(VALUES, 10.0, 0.1)})
@@ -68,8 +72,8 @@ def test_mpc_candidate_is_the_one_weight_set_everywhere():
 def test_pi_candidate_is_the_one_gain_set_everywhere():
     lpv = synthetic_lpv(3, 3, seed=3)
     cand = RegionCandidates("pi", 5, TABLE, NONE, BOUNDS, 0.02)   # no MPC scales needed
-    direct = GainScheduledPI({5: PIGains(**GAINS)}, dt_s=0.02, u_min=BOUNDS["u_min"],
-                             u_max=BOUNDS["u_max"])
+    direct = GainScheduledPI({5: PIGains(**GAINS)}, dt_s=0.02, u_min=BOUNDS.bounds.u_min,
+                             u_max=BOUNDS.bounds.u_max)
     np.testing.assert_array_equal(drive(cand(GAINS), lpv), drive(direct, lpv))
 
 
@@ -90,9 +94,10 @@ def empty_run(family, **kw):
                                               "r_egr": 1.0}, "bounds_log10": {}})
     return tune_pair(family, 3, params=None, maps=None, regions=table, cycle=None, limits=None,
                      tuning=TuningConfig.from_config(tuning),
-                     numerics={"dt_control_s": 0.02, "substeps": 4},
-                     mpc={**BOUNDS, "x_min": [0.5, 0.0], "x_max": [4.0, 0.6],
-                          "structure": "first_order"},
+                     numerics=Numerics(0.02, 4),
+                     config=ControllerConfig.from_config({
+                         "u_min": [0.0, 0.0], "u_max": [100.0, 100.0], "x_min": [0.5, 0.0],
+                         "x_max": [4.0, 0.6], "structure": "first_order"}),
                      **kw)
 
 
@@ -120,7 +125,7 @@ CERTIFICATE = ["closed_loop_spectral_radius_max", "stability_margin", "certified
 
 def test_the_families_give_their_certificate_columns_in_order():
     lpv = synthetic_lpv(3, 3, seed=3)
-    mpc = RegionCandidates("mpc_B", 2, TABLE, TUNING, BOUNDS, 0.02, lpv, MPCConfig())
+    mpc = RegionCandidates("mpc_B", 2, TABLE, TUNING, ControllerConfig(MPCConfig()), 0.02, lpv)
     pi = RegionCandidates("pi", 2, TABLE, NONE, BOUNDS, 0.02)
     assert isinstance(mpc.family, MPCFamily) and isinstance(pi.family, PIFamily)
     # the order is the Parquet file's column order: the MPC's weights first
@@ -145,7 +150,7 @@ def test_the_family_of_each_tuned_controller():
     pi = tuned_family("pi", NONE)   # reads no MPC scale
     assert (pi.name, pi.model) == ("pi", "pi")
     assert pi.search_space(tuning) == ({"kp_vgt": 1.0}, {})
-    assert pi.design_model(BOUNDS, None, "none") == (None, None)
+    assert pi.design_model(BOUNDS, None, "none") is None
     with pytest.raises(InputError):
         tuned_family("mpc_A", tuning).design_model(BOUNDS, None, "none")   # needs its table
     with pytest.raises(InputError):

@@ -243,18 +243,34 @@ def _powers(source: str, where: str, log10: dict) -> dict:
     return out
 
 
+def engine_spec(config: dict, source: str = "config", base_dir: str | Path = "."):
+    """The built-in engine (EngineParams) of the config's ``engine`` section, its parameter
+    file read from ``base_dir``; InputError(source, dotted config path, ...)."""
+    from airpath.engine.params import EngineParams
+
+    if not isinstance(config, dict) or not isinstance(config.get("engine"), dict):
+        raise InputError(source, "engine", "a mapping (the engine section)",
+                         type(config.get("engine") if isinstance(config, dict) else config)
+                         .__name__)
+    return _build(source, lambda: EngineParams.from_config(config["engine"], base_dir),
+                  _engine_path)
+
+
 def config_specs(config: dict, source: str = "config", base_dir: str | Path = ".") -> dict:
     """Every spec the jobs build from the (schema-valid) config, by name, built as the jobs
     build them; a value a spec rejects raises InputError(source, dotted config path, ...)."""
+    from airpath.bounds import FIELDS as BOUND_FIELDS
+    from airpath.bounds import ControlBounds
     from airpath.control.pi import PIGains
     from airpath.engine.maps import SetpointSpec
+    from airpath.engine.simulate import Numerics
     from airpath.ident.experiments import ExcitationSpec
     from airpath.ident.point import IdentConfig
     from airpath.mpc import MPCConfig
     from airpath.regions import RegionThresholds
     from airpath.robustness import RobustnessSpec
     from airpath.study import CONTROLLERS, CYCLE_LIMITS, MPC_CONTROLLERS
-    from airpath.tuning.config import TuningConfig
+    from airpath.tuning.config import LimitSettings, TuningConfig
     from airpath.tuning.cycle_limits import CycleLimitSettings, limit_spec
     from airpath.tuning.cycle_score import CycleObjectiveConfig
     from airpath.tuning.experiment import (
@@ -263,17 +279,16 @@ def config_specs(config: dict, source: str = "config", base_dir: str | Path = ".
         mpc_weights,
         tuning_spec,
     )
-    from airpath.tuning.limits import LimitSettings
 
     tun, cl, num = config["tuning"], config["closed_loop"], config["numerics"]
     dt = num["dt_control_s"]
     specs: dict = {}
     if (config.get("plant") or {}).get("kind", "builtin") == "builtin":
-        from airpath.engine.params import EngineParams
-
         # an FMU plant's jobs never build the built-in engine (airpath.engines)
-        specs["engine"] = _build(
-            source, lambda: EngineParams.from_config(config["engine"], base_dir), _engine_path)
+        specs["engine"] = engine_spec(config, source, base_dir)
+    specs["numerics"] = _build(source, lambda: Numerics.from_config(num), "numerics")
+    bound_keys = {k: config["mpc"][k] for k in BOUND_FIELDS if k in config["mpc"]}
+    specs["bounds"] = _build(source, lambda: ControlBounds.from_config(bound_keys), "mpc")
     specs["setpoints"] = _build(source, lambda: SetpointSpec.from_config(config["setpoints"]),
                                 "setpoints")
     specs["excitation"] = _build(source, lambda: ExcitationSpec.from_config(config["excitation"]),

@@ -92,7 +92,7 @@ def test_the_same_mpc_on_the_fmu_tracks_as_on_the_builtin_plant(fmu, builtin):
     from snakemake.utils import update_config
 
     from airpath.closed_loop import run_closed_loop
-    from airpath.control.factory import controller_from_tables
+    from airpath.control.factory import ControllerConfig, controller_from_tables
     from airpath.engine.torque import cycle_window
     from airpath.engines import engine_from_config
     from airpath.metrics import tracking_errors
@@ -105,7 +105,9 @@ def test_the_same_mpc_on_the_fmu_tracks_as_on_the_builtin_plant(fmu, builtin):
     tables = {k: pd.read_parquet(builtin / p) for k, p in (
         ("regions", "tuning/regions.parquet"), ("lpv", "lpv/model_A.parquet"),
         ("weights", "tuning/weights.parquet"))}
-    ctl = controller_from_tables("mpc_A", mpc={**cfg["mpc"], "dt_s": dt}, dt_s=dt, **tables)
+    ctl = controller_from_tables(
+        "mpc_A", config=ControllerConfig.from_config({**cfg["mpc"], "dt_s": dt}), dt_s=dt,
+        **tables)
     traj = cycle_window(pd.read_parquet(builtin / "cycles/whtc.parquet"),
                         cfg["closed_loop"]["window_s"])
     got = tracking_errors(run_closed_loop(engine, traj, ctl, dt, cfg["numerics"]["substeps"]))

@@ -11,7 +11,7 @@ rule closed_loop:
         res("closed_loop/{cycle}/{controller}.parquet"),
     params:
         **plant_params(),
-        mpc=controller_params,
+        controller_config=controller_params,
         window_s=canonical(config["closed_loop"]["window_s"]),
     resources:
         mem_mb=1500,
@@ -33,7 +33,7 @@ rule closed_loop_table:
         report(res("tables/closed_loop_{cycle}.csv"), caption="../report/closed_loop.rst",
                category="Closed loop", subcategory="{cycle}"),
     params:
-        mpc=mpc_params(),
+        bounds=control_bounds(),
     log:
         res("logs/tables/closed_loop_{cycle}.log"),
     benchmark:
@@ -52,7 +52,7 @@ rule cycle_limit:
         res("cycle_limits/{cycle}/{limit}.parquet"),
     params:
         **plant_params(),
-        mpc=input_bounds(),
+        bounds=input_bounds(),
         limits=cycle_limit_params,
         window_s=canonical(config["closed_loop"]["window_s"]),
     resources:
@@ -98,7 +98,7 @@ rule tip_in_out:
                      category="Closed loop", subcategory="tip-in/out"),
     params:
         **plant_params(),
-        mpc=mpc_params(),
+        controller_config=mpc_params(),
         controllers=list(study.STUDY_MPCS),
         tip=canonical(config["closed_loop"]["tip_in_out"]),
         desired=canonical(config["tuning"]["desired"]),
@@ -128,7 +128,7 @@ rule tip_in_out_baselines:
                      category="Closed loop", subcategory="tip-in/out"),
     params:
         **plant_params(),
-        mpc=input_bounds(),
+        controller_config=input_bounds(),
         controllers=["ff_only", "pi"],
         tip=canonical(config["closed_loop"]["tip_in_out"]),
         desired=canonical(config["tuning"]["desired"]),

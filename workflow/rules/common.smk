@@ -160,6 +160,12 @@ def input_bounds():
     return canonical({k: config["mpc"][k] for k in ("u_min", "u_max")})
 
 
+def control_bounds():
+    """The input bounds and the soft state bounds x_min, x_max (the violations the closed-loop
+    table and the PI's calibration windows measure)."""
+    return canonical({k: config["mpc"][k] for k in ("u_min", "u_max", "x_min", "x_max")})
+
+
 def artefacts_of(name):
     """The artefacts controller ``name`` is built from (its family lists which; none for
     feed-forward only)."""

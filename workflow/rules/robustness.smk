@@ -19,7 +19,7 @@ rule robustness_sample:
         res("robustness/{cycle}/sample_{sample}.parquet"),
     params:
         **plant_params(),
-        mpc=mpc_params(),
+        controller_config=mpc_params(),
         robustness=canonical(ROBUST),
         controllers=canonical(ROBUSTNESS_CONTROLLERS),
         window_s=lambda wc: canonical(ROBUST.get("window_s", config["closed_loop"]["window_s"])),

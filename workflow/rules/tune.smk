@@ -27,7 +27,7 @@ rule tuning_cycle_limit:
         res("tuning/cycle_limit.parquet"),
     params:
         **plant_params(),
-        mpc=input_bounds(),
+        bounds=input_bounds(),
         limits=lambda wc: cycle_limit_params(wc, "causal"),
         window_s=canonical(config["tuning"]["cycle"]["segment_s"]),
         limit="causal",
@@ -58,7 +58,7 @@ rule tune_pair:
     params:
         family=lambda wc: f"mpc_{wc.model}",
         **plant_params(),
-        mpc=mpc_params(),
+        controller_config=mpc_params(),
         tuning=tuning_params("mpc"),
     resources:
         mem_mb=1500,
@@ -102,7 +102,7 @@ rule tune_pi:
     params:
         family="pi",
         **plant_params(),
-        mpc=canonical({k: config["mpc"][k] for k in ("u_min", "u_max", "x_min", "x_max")}),
+        controller_config=control_bounds(),
         tuning=tuning_params("pi"),
     resources:
         mem_mb=1000,
@@ -211,7 +211,7 @@ rule response_limits:
         series=res("tuning/limits/{region}_series.parquet"),
     params:
         **plant_params(),
-        mpc=input_bounds(),
+        bounds=input_bounds(),
         tuning=limits_params(),
     resources:
         mem_mb=1000,
@@ -235,7 +235,7 @@ rule response_limits_tip:
         series=res("tuning/limits/tip_series.parquet"),
     params:
         **plant_params(),
-        mpc=input_bounds(),
+        bounds=input_bounds(),
         tuning=limits_params(),
         tip=canonical(config["closed_loop"]["tip_in_out"]),
     resources:

@@ -3,7 +3,8 @@
 import numba
 
 from airpath.closed_loop import run_closed_loop
-from airpath.control.factory import controller_from_tables
+from airpath.control.factory import ControllerConfig, controller_from_tables
+from airpath.engine.simulate import Numerics
 from airpath.engine.torque import cycle_window
 from airpath.engines import engine_from_config
 from airpath.io import read_parquet, write_parquet
@@ -19,13 +20,13 @@ def main(log, smk):
     inp = smk.input
     tables = {k: read_parquet(inp[k]) for k in ("regions", "lpv", "weights", "pi_gains")
               if k in inp.keys()}
-    controller = controller_from_tables(name, mpc=smk.params.mpc,
-                                        dt_s=smk.params.numerics["dt_control_s"],
-                                        source=inp.get("lpv", "lpv"), **tables)
-    num = smk.params.numerics
+    num = Numerics.from_config(smk.params.numerics)
+    controller = controller_from_tables(
+        name, config=ControllerConfig.from_config(smk.params.controller_config),
+        dt_s=num.dt_control_s, source=inp.get("lpv", "lpv"), **tables)
     log.info("%s over %s: %d steps (%.0f s)", name, smk.wildcards.cycle, len(traj),
-             len(traj) * num["dt_control_s"])
-    df = run_closed_loop(params, traj, controller, num["dt_control_s"], num["substeps"],
+             len(traj) * num.dt_control_s)
+    df = run_closed_loop(params, traj, controller, num.dt_control_s, num.substeps,
                          progress=Progress(log, f"{name} {smk.wildcards.cycle}"))
     log.info("tracking %s; step time median %.3f ms, max %.3f ms; fallbacks %d",
              {k: round(v, 5) for k, v in tracking_errors(df).items()},

@@ -1,6 +1,7 @@
 """Rule cycle: a normalized cycle table to speed, torque, fuel and set-points at 20 ms."""
 
 from airpath.cycles.trajectory import cycle_trajectory
+from airpath.engine.simulate import Numerics
 from airpath.engine.torque import OperatingMaps
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
@@ -12,7 +13,8 @@ def main(log, smk):
     traj = cycle_trajectory(
         smk.input.table, smk.params.cycle["regulation"], maps,
         idle_speed_rpm=eng["idle_speed_rpm"], governor_cutoff_rpm=eng["governor_cutoff_rpm"],
-        dt_s=smk.params.numerics["dt_control_s"], motoring=smk.params.options["motoring"],
+        dt_s=Numerics.from_config(smk.params.numerics).dt_control_s,
+        motoring=smk.params.options["motoring"],
     )
     den, tab = traj.denormalised, traj.table
     log.info("%s: %d s, characteristic speeds %s", smk.wildcards.cycle, len(den.table),

@@ -6,7 +6,9 @@ import json
 
 import numba
 
+from airpath.bounds import ControlBounds
 from airpath.engine.params import EngineParams
+from airpath.engine.simulate import Numerics
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import Progress, run_logged
@@ -17,7 +19,8 @@ def main(log, smk):
     numba.set_num_threads(1)
     cycle = getattr(smk.params, "cycle", None) or smk.wildcards.cycle
     limit = getattr(smk.params, "limit", None) or smk.wildcards.limit
-    num, par = smk.params.numerics, smk.params.limits
+    num, par = Numerics.from_config(smk.params.numerics), smk.params.limits
+    bounds = ControlBounds.from_config(smk.params.bounds)
     params = EngineParams.from_config(smk.params.engine)
     traj = cycle_window(read_parquet(smk.input.trajectory), smk.params.window_s)
     settings = CycleLimitSettings.from_config(par["cycle_limits"])
@@ -25,8 +28,8 @@ def main(log, smk):
                       par["scales"]["x_egr_scale"])
     log.info("%s limit over %s %s s: %d samples; %s; %s", limit, cycle, smk.params.window_s,
              len(traj), spec, settings)
-    df, info = cycle_limit(params, traj, spec, settings, num["dt_control_s"], num["substeps"],
-                           smk.params.mpc["u_min"], smk.params.mpc["u_max"],
+    df, info = cycle_limit(params, traj, spec, settings, num.dt_control_s, num.substeps,
+                           bounds.u_min, bounds.u_max,
                            progress=Progress(log, f"{limit} {cycle}"))
     row = limit_row(cycle, spec, settings, df, info)
     log.info("%s", {k: round(v, 5) if isinstance(v, float) else v for k, v in row.items()})

@@ -4,8 +4,9 @@ import numba
 import pandas as pd
 
 from airpath.closed_loop import run_closed_loop
-from airpath.control.factory import controller_from_tables
+from airpath.control.factory import ControllerConfig, controller_from_tables
 from airpath.engine.params import EngineParams
+from airpath.engine.simulate import Numerics
 from airpath.engine.torque import cycle_window
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
@@ -25,7 +26,8 @@ def main(log, smk):
     nominal = EngineParams.from_config(smk.params.engine)
     plant = perturbed_params(nominal, draw)
     traj = cycle_window(read_parquet(smk.input.trajectory), smk.params.window_s)
-    num, mpc = smk.params.numerics, smk.params.mpc
+    num = Numerics.from_config(smk.params.numerics)
+    config = ControllerConfig.from_config(smk.params.controller_config)
     rows = []
     inp = smk.input
     tables = {k: read_parquet(inp[k]) for k in ("regions", "weights", "pi_gains",
@@ -33,15 +35,14 @@ def main(log, smk):
     for name in smk.params.controllers:
         lpv = f"lpv_{controller_spec(name).model}"
         ctl = controller_from_tables(
-            name, mpc=mpc, dt_s=num["dt_control_s"], regions=tables["regions"],
+            name, config=config, dt_s=num.dt_control_s, regions=tables["regions"],
             lpv=tables.get(lpv), weights=tables.get("weights"), pi_gains=tables.get("pi_gains"),
             source=inp.get(lpv, lpv))
-        df = run_closed_loop(plant, traj, ctl, num["dt_control_s"], num["substeps"],
+        df = run_closed_loop(plant, traj, ctl, num.dt_control_s, num.substeps,
                              sensors=sensors_for(spec, draw))
         row = {"sample": sample, "controller": name, **draw}
         row.update(tracking_errors(df))
-        row.update(constraint_violations(df, mpc["x_min"], mpc["x_max"], mpc["u_min"],
-                                         mpc["u_max"]))
+        row.update(constraint_violations(df, config.bounds))
         row["qp_failures"] = int(df.fallback.sum())
         rows.append(row)
         log.info("%s: %s", name, {k: round(v, 5) for k, v in tracking_errors(df).items()})

@@ -1,5 +1,6 @@
 """Rule step_comparison: the study's Case I / Case II step comparison on this engine."""
 
+from airpath.engine.simulate import Numerics
 from airpath.engine.steady_state import equilibrium
 from airpath.engine.step_test import thermal_step_comparison
 from airpath.engine.torque import OperatingMaps
@@ -15,10 +16,10 @@ def main(log, smk):
     maps = OperatingMaps(read_parquet(smk.input.steady_state), source=smk.input.steady_state)
     ff = maps.lookup(step["speed_rpm"], step["fuel_mm3"])
     u_egr, u_vgt = float(ff["u_egr_pct"]), float(ff["u_vgt_pct"])
-    num = smk.params.numerics
+    num = Numerics.from_config(smk.params.numerics)
     df = thermal_step_comparison(params, step["speed_rpm"], step["fuel_mm3"], u_egr, u_vgt,
-                                 step["schedule"], step["duration_s"], num["dt_control_s"],
-                                 num["substeps"])
+                                 step["schedule"], step["duration_s"], num.dt_control_s,
+                                 num.substeps)
     # Response times after each operating-point step, to the shared final equilibrium.
     times = [e["t_s"] for e in step["schedule"]] + [step["duration_s"]]
     for k, e in enumerate(step["schedule"]):

@@ -3,6 +3,8 @@
 import numba
 import pandas as pd
 
+from airpath.control.factory import ControllerConfig
+from airpath.engine.simulate import Numerics
 from airpath.engine.torque import OperatingMaps
 from airpath.engines import engine_from_config
 from airpath.io import read_parquet, write_parquet
@@ -27,8 +29,9 @@ def main(log, smk):
         maps=OperatingMaps(read_parquet(smk.input.steady_state), source=smk.input.steady_state),
         regions=RegionTable.from_regions(read_parquet(smk.input.regions)),
         cycle=read_parquet(smk.input.cycle), limits=optional(smk.input, "limits"),
-        tuning=TuningConfig.from_config(smk.params.tuning), numerics=smk.params.numerics,
-        mpc=smk.params.mpc,
+        tuning=TuningConfig.from_config(smk.params.tuning),
+        numerics=Numerics.from_config(smk.params.numerics),
+        config=ControllerConfig.from_config(smk.params.controller_config),
         lpv_table=read_parquet(lpv_path) if lpv_path else None, lpv_source=str(lpv_path),
         cycle_limit=optional(smk.input, "cycle_limit"), log=log)
     write_parquet(pd.DataFrame([row]), smk.output[0])

@@ -2,10 +2,12 @@
 
 import numba
 
+from airpath.engine.simulate import Numerics
 from airpath.engine.torque import OperatingMaps
 from airpath.engines import engine_from_config
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
+from airpath.mpc import MPCConfig
 from airpath.regions import RegionTable
 from airpath.tuning.config import TuningConfig
 from airpath.tuning.example import example_runs
@@ -18,7 +20,7 @@ def main(log, smk):
         OperatingMaps(read_parquet(smk.input.steady_state)),
         RegionTable.from_regions(read_parquet(smk.input.regions)), read_parquet(smk.input.lpv),
         read_parquet(smk.input.weights), TuningConfig.from_config(smk.params.tuning),
-        smk.params.numerics, smk.params.mpc,
+        Numerics.from_config(smk.params.numerics), MPCConfig.from_config(smk.params.mpc),
         lpv_source=smk.input.lpv)
     log.info("example runs: %s", runs.groupby("run", sort=False).size().to_dict())
     write_parquet(runs, smk.output[0])

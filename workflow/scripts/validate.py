@@ -1,6 +1,7 @@
 """Rule validate: open-loop validation of LPV models A, B, C over a cycle (Table I), in both
 structures (the structure of record first), with the MPC's 50-step-ahead errors."""
 
+from airpath.engine.simulate import Numerics
 from airpath.engine.torque import cycle_window
 from airpath.engines import engine_from_config
 from airpath.ident.validation import model_key, open_loop_validation, validation_table
@@ -22,12 +23,12 @@ def main(log, smk):
         table = read_parquet(path)
         for st in structures:
             models[(model, st)] = LPVModel.from_table(table, name=model, source=path, structure=st)
-    num = smk.params.numerics
+    num = Numerics.from_config(smk.params.numerics)
     res = open_loop_validation(params, traj, {model_key(*k): v for k, v in models.items()},
-                               val["perturbation_fraction"], val["seed"], num["dt_control_s"],
-                               num["substeps"])
+                               val["perturbation_fraction"], val["seed"], num.dt_control_s,
+                               num.substeps)
     table = validation_table(smk.wildcards.cycle, res, models, structures,
-                             dt_s=num["dt_control_s"])
+                             dt_s=num.dt_control_s)
     log.info("%s, %d samples:\n%s", smk.wildcards.cycle, len(res), table.to_string())
     write_parquet(res, smk.output.series, metadata={"structure_of_record": record})
     write_csv(table, smk.output.table)

@@ -236,19 +236,9 @@ def discrete_linearization(
     names += tuple(f"u_egr_pct[k-{i + 1}]" for i in range(l_egr))
     names += tuple(f"u_vgt_pct[k-{i + 1}]" for i in range(l_vgt))
     return PlantLinearization(
-        F=F,
-        G=G,
-        C=C,
-        state_names=names,
-        s_ss=s0,
-        u_ss=u_ss,
-        y_ss=fmap.outputs(x0),
-        speed_rpm=float(speed_rpm),
-        fuel_mm3=float(fuel_mm3),
-        dt_s=plant.dt_s,
-        transient=plant.transient,
-        n_lag_egr=l_egr,
-        n_lag_vgt=l_vgt,
+        F=F, G=G, C=C, state_names=names, s_ss=s0, u_ss=u_ss, y_ss=fmap.outputs(x0),
+        speed_rpm=float(speed_rpm), fuel_mm3=float(fuel_mm3), dt_s=plant.dt_s,
+        transient=plant.transient, n_lag_egr=l_egr, n_lag_vgt=l_vgt,
         fixed_point_residual=resid,
     )
 

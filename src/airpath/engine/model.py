@@ -407,28 +407,8 @@ def evaluate(x, n_e, u_delta, u_egr_cmd, u_vgt_cmd_open, params_vec, transient=T
 
 # --- integrator and equilibrium kernels (same file: see PARAM_NAMES) ----------------------
 @nb.njit(cache=True)
-def rk4_substeps(
-    x,
-    buf,
-    pos,
-    n_sub,
-    h,
-    n_e,
-    u_delta,
-    u_egr,
-    u_vgt,
-    p,
-    transient,
-    d_egr,
-    d_vgt,
-    k1,
-    k2,
-    k3,
-    k4,
-    xt,
-    y,
-    y0,
-):
+def rk4_substeps(x, buf, pos, n_sub, h, n_e, u_delta, u_egr, u_vgt, p, transient, d_egr, d_vgt,
+                 k1, k2, k3, k4, xt, y, y0):
     """Advance one engine by n_sub RK4 steps of h seconds. buf (2, L) ring of commands;
     returns the new ring position. y0 (NY,) gets the outputs at the start (the first stage's:
     the delayed commands enter only the actuators' derivatives, not the outputs)."""
@@ -467,28 +447,8 @@ def series_one(
     xt = np.empty(NX)
     y = np.empty(NY)
     for k in range(speed.size):
-        pos = rk4_substeps(
-            x,
-            buf,
-            pos,
-            n_sub,
-            h,
-            speed[k],
-            fuel_mg[k],
-            u_egr[k],
-            u_vgt[k],
-            p,
-            transient,
-            d_egr,
-            d_vgt,
-            k1,
-            k2,
-            k3,
-            k4,
-            xt,
-            y,
-            out[k],
-        )
+        pos = rk4_substeps(x, buf, pos, n_sub, h, speed[k], fuel_mg[k], u_egr[k], u_vgt[k], p,
+                           transient, d_egr, d_vgt, k1, k2, k3, k4, xt, y, out[k])
     return pos
 
 
@@ -497,55 +457,18 @@ def series_batch(
     X, BUF, pos, n_sub, h, speed, fuel_mg, u_egr, u_vgt, p, transient, d_egr, d_vgt, out
 ):
     for e in nb.prange(X.shape[0]):
-        series_one(
-            X[e],
-            BUF[e],
-            pos,
-            n_sub,
-            h,
-            speed[e],
-            fuel_mg[e],
-            u_egr[e],
-            u_vgt[e],
-            p,
-            transient,
-            d_egr,
-            d_vgt,
-            out[e],
-        )
+        series_one(X[e], BUF[e], pos, n_sub, h, speed[e], fuel_mg[e], u_egr[e], u_vgt[e], p,
+                   transient, d_egr, d_vgt, out[e])
     return pos + n_sub * speed.shape[1]
 
 
 @nb.njit(cache=True)
 def step_one(x, buf, pos, n_sub, h, n_e, u_delta, u_egr, u_vgt, p, transient, d_egr, d_vgt, y):
-    k1 = np.empty(NX)
-    k2 = np.empty(NX)
-    k3 = np.empty(NX)
-    k4 = np.empty(NX)
-    xt = np.empty(NX)
-    pos = rk4_substeps(
-        x,
-        buf,
-        pos,
-        n_sub,
-        h,
-        n_e,
-        u_delta,
-        u_egr,
-        u_vgt,
-        p,
-        transient,
-        d_egr,
-        d_vgt,
-        k1,
-        k2,
-        k3,
-        k4,
-        xt,
-        y,
-        y,
-    )
-    return pos
+    """One controller period of one engine (series_one of one sample); y (NY,) gets the
+    outputs at its start."""
+    return series_one(x, buf, pos, n_sub, h, np.full(1, n_e), np.full(1, u_delta),
+                      np.full(1, u_egr), np.full(1, u_vgt), p, transient, d_egr, d_vgt,
+                      y.reshape((1, y.size)))
 
 
 @nb.njit(cache=True)

@@ -33,6 +33,40 @@ from airpath.errors import InputError
 from airpath.units import PA_PER_BAR, vgt_closed_to_open_pct, vgt_open_to_closed_pct
 
 
+@dataclass(frozen=True)
+class Numerics:
+    """Config ``numerics``: the controller (and identification) period dt_control_s [s] and
+    the RK4 sub-steps per period."""
+
+    dt_control_s: float
+    substeps: int
+
+    def __post_init__(self):
+        dt, n = self.dt_control_s, self.substeps
+        if isinstance(dt, bool) or not isinstance(dt, int | float) or not 0 < dt < float("inf"):
+            raise InputError("config: numerics", "dt_control_s", "a number > 0 [s]", dt)
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise InputError("config: numerics", "substeps", "an integer >= 1", n)
+        object.__setattr__(self, "dt_control_s", float(dt))
+
+    @classmethod
+    def from_config(cls, section: dict, source: str = "config: numerics") -> Numerics:
+        """From the section (both fields; another key is an error); InputError naming the
+        field."""
+        section = dict(section or {})
+        names = ("dt_control_s", "substeps")
+        for key in section:
+            if key not in names:
+                raise InputError(source, key, f"one of {list(names)}", "an unknown key")
+        for key in names:
+            if key not in section:
+                raise InputError(source, key, "a value", "missing")
+        try:
+            return cls(**section)
+        except InputError as exc:
+            raise InputError(source, exc.field, exc.expected, exc.got) from None
+
+
 @dataclass
 class PlantState:
     """Integrator state: x (n, NX) plant states (n engines), buf (n, 2, L) delayed commands

@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> Path:
     import yaml
 
     from airpath.engine.params import EngineParams
+    from airpath.errors import InputError
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", default="config/config.yaml",
@@ -51,8 +52,12 @@ def main(argv: list[str] | None = None) -> Path:
     ap.add_argument("--out", default=str(DEFAULT_FMU), help="the FMU file to write")
     ap.add_argument("--base-dir", default=".", help="the folder the config's paths start from")
     args = ap.parse_args(argv)
-    cfg = yaml.safe_load(Path(args.config).read_text())
-    out = build_reference_fmu(EngineParams.from_config(cfg["engine"], args.base_dir), args.out)
+    doc = yaml.safe_load(Path(args.config).read_text())
+    section = doc.get("engine") if isinstance(doc, dict) else None
+    if not isinstance(section, dict):
+        raise InputError(args.config, "engine", "a mapping (the engine section)",
+                         type(section).__name__)
+    out = build_reference_fmu(EngineParams.from_config(section, args.base_dir), args.out)
     print(f"reference FMU of {args.config}'s engine: {out}")
     return out
 

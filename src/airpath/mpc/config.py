@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from airpath.bounds import ControlBounds, pair
 from airpath.errors import InputError
 
 # Real-time defaults, chosen with benchmarks/mpc_step.py (its weight sweep and closed loops).
@@ -52,25 +53,7 @@ SOURCE = "config mpc"
 
 def _pair(value, name: str, allow_none: bool = False, sign: float = 0.0) -> tuple[float, float]:
     """A length-2 tuple of floats; None entries become +/-inf when allowed (sign picks which)."""
-    try:
-        vals = list(value)
-    except TypeError:
-        raise InputError(SOURCE, name, "a list of 2 numbers", value) from None
-    if len(vals) != 2:
-        raise InputError(SOURCE, name, "a list of 2 numbers", value)
-    out = []
-    for v in vals:
-        if v is None and allow_none:
-            out.append(sign * math.inf)
-            continue
-        try:
-            f = float(v)
-        except (TypeError, ValueError):
-            raise InputError(SOURCE, name, "a list of 2 numbers", value) from None
-        if math.isnan(f) or (math.isinf(f) and not allow_none):
-            raise InputError(SOURCE, name, "finite numbers", value)
-        out.append(f)
-    return (out[0], out[1])
+    return pair(value, name, SOURCE, allow_none, sign)
 
 
 @dataclass(frozen=True)
@@ -189,17 +172,10 @@ class MPCConfig:
         if not dt > 0:
             raise InputError(SOURCE, "dt_s", "a number > 0", self.dt_s)
         object.__setattr__(self, "dt_s", dt)
-        x_min = _pair(self.x_min, "x_min", allow_none=True, sign=-1.0)
-        x_max = _pair(self.x_max, "x_max", allow_none=True, sign=1.0)
-        u_min = _pair(self.u_min, "u_min")
-        u_max = _pair(self.u_max, "u_max")
-        for lo, hi, name in ((x_min, x_max, "x_max"), (u_min, u_max, "u_max")):
-            for i in range(2):
-                if not hi[i] > lo[i]:
-                    raise InputError(SOURCE, name, f"{name[0]}_max > {name[0]}_min entrywise",
-                                     {"min": lo, "max": hi})
-        for name, val in (("x_min", x_min), ("x_max", x_max), ("u_min", u_min), ("u_max", u_max)):
-            object.__setattr__(self, name, val)
+        bounds = ControlBounds(self.u_min, self.u_max, _pair(self.x_min, "x_min", True, -1.0),
+                               _pair(self.x_max, "x_max", True, 1.0))
+        for name in ("x_min", "x_max", "u_min", "u_max"):
+            object.__setattr__(self, name, getattr(bounds, name))
         sw = self.slack_weight
         sw = _pair(sw, "slack_weight") if np.ndim(sw) else (_num(sw, "slack_weight"),) * 2
         if min(sw) <= 0:
@@ -256,6 +232,11 @@ class MPCConfig:
         from airpath.mpc.feedforward import FeedforwardConfig
 
         object.__setattr__(self, "feedforward", FeedforwardConfig.from_config(self.feedforward))
+
+    @property
+    def bounds(self) -> ControlBounds:
+        """The loop's input and state bounds (airpath.bounds)."""
+        return ControlBounds(self.u_min, self.u_max, self.x_min, self.x_max)
 
     @property
     def preview_steps(self) -> int:

@@ -144,6 +144,7 @@ class RateBasedMPC:
         self._prob = osqp.OSQP()
         self._prob.setup(P, self._q, A, self._l, self._u, **cfg.osqp_settings)
         self._solver = OSQPHotPath(self._prob)
+        self._osqp_stale = False   # the matrix values OSQP has not been given yet
         self.setups = 1   # OSQP setups done by this controller; stays 1 (values change in place)
         self._cost_scale = 1.0
         self._su_lo = q.l_base[q.r_u:q.r_u + 2].copy()
@@ -462,7 +463,9 @@ class RateBasedMPC:
             if refreshed or abs(math.log(c_new / self._cost_scale)) > _RESCALE_LOG:
                 self._cost_scale = c_new
                 affine_into(*q.P_map, self._psi * c_new, self._Px)
-                self._solver.update_mat(self._Px, self._Ax)
+                # OSQP gets the values when it next solves: most steps are answered by the LQR
+                # plan or the active set, and each update refactors its KKT matrix (~65 us).
+                self._osqp_stale = True
             self._q[q.ie:] = self._lin_sx * self._cost_scale
             mode = self.cfg.warm_start
             solved = duals = False
@@ -502,6 +505,9 @@ class RateBasedMPC:
             if solved:
                 status_val, status, iters, osqp_s = _SOLVED, "solved", 0, 0.0
             else:
+                if self._osqp_stale:
+                    self._solver.update_mat(self._Px, self._Ax)
+                    self._osqp_stale = False
                 self._solver.update_vec(self._q, self._l, self._u)
                 if mode == "lqr":
                     if self._yd_prev is None:

@@ -55,34 +55,13 @@ def _solve(M, X):
 
 @njit(cache=True)
 def _matmul(X, Y, out):
-    """out = X @ Y with plain loops: BLAS calls cost more than the arithmetic at n = 4."""
+    """out = X @ Y with plain loops: BLAS calls cost more than the arithmetic at n = 4 (X' @ Y
+    and X @ Y' as transposed views, the same sums in the same order)."""
     for i in range(X.shape[0]):
         for j in range(Y.shape[1]):
             s = 0.0
             for k in range(X.shape[1]):
                 s += X[i, k] * Y[k, j]
-            out[i, j] = s
-
-
-@njit(cache=True)
-def _matmul_tn(X, Y, out):
-    """out = X' @ Y."""
-    for i in range(X.shape[1]):
-        for j in range(Y.shape[1]):
-            s = 0.0
-            for k in range(X.shape[0]):
-                s += X[k, i] * Y[k, j]
-            out[i, j] = s
-
-
-@njit(cache=True)
-def _matmul_nt(X, Y, out):
-    """out = X @ Y'."""
-    for i in range(X.shape[0]):
-        for j in range(Y.shape[0]):
-            s = 0.0
-            for k in range(X.shape[1]):
-                s += X[i, k] * Y[j, k]
             out[i, j] = s
 
 
@@ -120,7 +99,7 @@ def dare_sda(A, B, Q, R, tol=1e-11, max_iter=60):
                 WG[i, j] = S[i, n + j]
         # H_{k+1} = H_k + A_k' H_k W^-1 A_k
         _matmul(Hk, WA, T1)
-        _matmul_tn(Ak, T1, T2)
+        _matmul(Ak.T, T1, T2)
         diff = 0.0
         scale = 0.0
         for i in range(n):
@@ -132,7 +111,7 @@ def dare_sda(A, B, Q, R, tol=1e-11, max_iter=60):
                 scale = max(scale, abs(H_new[i, j]))
                 Hk[i, j] = H_new[i, j]
         # G_{k+1} = G_k + A_k W^-1 G_k A_k',  A_{k+1} = A_k W^-1 A_k
-        _matmul_nt(WG, Ak, T1)
+        _matmul(WG, Ak.T, T1)
         _matmul(Ak, T1, T2)
         for i in range(n):
             for j in range(n):

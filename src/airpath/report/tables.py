@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from airpath.bounds import ControlBounds
 from airpath.metrics import (
     TRACKING_ERROR_COLUMNS,
     actuator_travel,
@@ -14,9 +15,10 @@ from airpath.metrics import (
 )
 
 
-def constraint_violations(df: pd.DataFrame, x_min, x_max, u_min, u_max) -> dict[str, float]:
+def constraint_violations(df: pd.DataFrame, bounds: ControlBounds) -> dict[str, float]:
     """Largest excursion of the true states beyond the soft bounds [bar, -] and of the applied
     inputs beyond the hard bounds [%] (0 when inside)."""
+    x_min, x_max, u_min, u_max = bounds.x_min, bounds.x_max, bounds.u_min, bounds.u_max
     p, x = df.p_im_bar.to_numpy(), df.x_egr.to_numpy()
     u = df[["u_egr_pct", "u_vgt_pct"]].to_numpy()
     return {
@@ -27,7 +29,7 @@ def constraint_violations(df: pd.DataFrame, x_min, x_max, u_min, u_max) -> dict[
     }
 
 
-def closed_loop_table(cycle: str, runs: dict[str, pd.DataFrame], bounds: dict,
+def closed_loop_table(cycle: str, runs: dict[str, pd.DataFrame], bounds: ControlBounds,
                       reference: str = "mpc_A", ddof: int = 1) -> pd.DataFrame:
     """One row per controller: tracking error statistics (|x - r| of the true plant states),
     their change against ``reference`` in %, controller step times (median, p99, max [ms]),
@@ -43,8 +45,7 @@ def closed_loop_table(cycle: str, runs: dict[str, pd.DataFrame], bounds: dict,
                    iterations_median=float(np.median(df.iterations)),
                    iterations_max=int(df.iterations.max()), qp_failures=int(df.fallback.sum()),
                    max_slack=float(df.slack.max()))
-        row.update(constraint_violations(df, bounds["x_min"], bounds["x_max"], bounds["u_min"],
-                                         bounds["u_max"]))
+        row.update(constraint_violations(df, bounds))
         row.update(actuator_travel(df))
         rows.append(row)
     table = pd.DataFrame(rows)

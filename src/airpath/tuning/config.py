@@ -87,6 +87,49 @@ class ExamplePoint:
 
 
 @dataclass(frozen=True)
+class LimitSettings:
+    """Block layout, move penalty and solver settings of :func:`response_limit` (config
+    ``tuning.limits``; see the module docstring)."""
+
+    block_s: float = 0.1
+    fine_s: float = 2.0
+    growth: float = 1.5
+    max_block_s: float = 2.0
+    move_weight_s: float = 0.01
+    fd_step_pct: float = 0.1
+    max_iterations: int = 20
+    solver: str = "least_squares"
+
+    def __post_init__(self):
+        for name in ("block_s", "max_block_s", "fd_step_pct"):
+            if not getattr(self, name) > 0:
+                raise InputError("config: tuning.limits", name, "a positive number",
+                                 getattr(self, name))
+        if not self.fine_s >= 0:
+            raise InputError("config: tuning.limits", "fine_s", ">= 0", self.fine_s)
+        if not self.growth >= 1:
+            raise InputError("config: tuning.limits", "growth", ">= 1", self.growth)
+        if not self.move_weight_s >= 0:
+            raise InputError("config: tuning.limits", "move_weight_s", ">= 0",
+                             self.move_weight_s)
+        if self.solver not in ("least_squares", "l-bfgs-b"):
+            raise InputError("config: tuning.limits", "solver", "least_squares or l-bfgs-b",
+                             self.solver)
+        if not self.max_iterations >= 1:
+            raise InputError("config: tuning.limits", "max_iterations", ">= 1",
+                             self.max_iterations)
+
+    @classmethod
+    def from_config(cls, cfg: dict | None, source: str = "config: tuning.limits"
+                    ) -> LimitSettings:
+        cfg = dict(cfg or {})
+        unknown = sorted(set(cfg) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise InputError("config: tuning.limits", unknown[0], "a known setting", "unknown")
+        return cls(**cfg)
+
+
+@dataclass(frozen=True)
 class TuningConfig:
     """The calibration's settings (config section ``tuning``); None where the job's section
     lacks the key.
@@ -96,7 +139,8 @@ class TuningConfig:
     {output: smallest scored target change}; x_egr_scale [1/(-)], p_im_scale_bar [bar]: the
     MPC weights' normalisation; cycle: the cycle windows' objective; search: method, budget,
     seed; mpc_space / pi_space: the MPC's (tuning.search) and the PI's (tuning.pi) start and
-    bounds; slowest_mode_s: the certificate's margin [s]; example_point: Fig. 8's.
+    bounds; slowest_mode_s: the certificate's margin [s]; example_point: Fig. 8's; limits:
+    the response limits' settings (tuning.limits).
     """
 
     desired: dict | None = None
@@ -114,6 +158,7 @@ class TuningConfig:
     pi_space: SearchSpace | None = None
     slowest_mode_s: float | None = None
     example_point: ExamplePoint | None = None
+    limits: LimitSettings | None = None
 
     @classmethod
     def from_config(cls, section: Mapping, source: str = SOURCE) -> TuningConfig:
@@ -149,6 +194,7 @@ class TuningConfig:
                             else None),
             example_point=(ExamplePoint(float(ex["speed_rpm"]), float(ex["fuel_mm3"]),
                                         str(ex["model"])) if ex else None),
+            limits=LimitSettings.from_config(s["limits"]) if "limits" in s else None,
         )
 
     def need(self, name: str):

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from airpath.control.base import Controller
-from airpath.control.factory import build_controller
+from airpath.control.factory import ControllerConfig, build_controller
 from airpath.control.pi import PAIRING
 from airpath.errors import InputError
 from airpath.lpv import LPVModel
@@ -40,13 +40,12 @@ class TunedFamily(Protocol):
     def search_space(self, tuning: TuningConfig) -> tuple[dict, dict]:
         """(start_log10, bounds_log10) of the search, from the tuning section."""
 
-    def design_model(self, mpc: dict, lpv_table: pd.DataFrame | None, lpv_source: str
-                     ) -> tuple[LPVModel | None, MPCConfig | None]:
-        """(lpv, mpc_cfg) the candidates are built on (None where the family needs none)."""
+    def design_model(self, config: ControllerConfig, lpv_table: pd.DataFrame | None,
+                     lpv_source: str) -> LPVModel | None:
+        """The model the candidates are built on (None where the family needs none)."""
 
     def controller(self, values: dict[str, float], region: int, regions: RegionTable, *,
-                   mpc: dict, dt_s: float, lpv: LPVModel | None,
-                   mpc_cfg: MPCConfig | None) -> Controller:
+                   config: ControllerConfig, dt_s: float, lpv: LPVModel | None) -> Controller:
         """The candidate of the search values {name: linear value} for ``region``."""
 
     def design_gain(self, lpv: LPVModel | None) -> DesignGain:
@@ -85,17 +84,17 @@ class MPCFamily:
         space = tuning.need("mpc_space")
         return space.start_log10, space.bounds_log10
 
-    def design_model(self, mpc: dict, lpv_table: pd.DataFrame | None, lpv_source: str
-                     ) -> tuple[LPVModel, MPCConfig]:
+    def design_model(self, config: ControllerConfig, lpv_table: pd.DataFrame | None,
+                     lpv_source: str) -> LPVModel:
         if lpv_table is None:
             raise InputError("tune_pair", "lpv_table", f"the LPV table of {self.name}", "none")
-        cfg = MPCConfig.from_config(dict(mpc), source="config: mpc")
-        return LPVModel.from_table(lpv_table, source=lpv_source, structure=cfg.structure), cfg
+        if config.mpc is None:
+            raise InputError("tune_pair", "mpc", f"the MPC config of {self.name}", "none")
+        return LPVModel.from_table(lpv_table, source=lpv_source, structure=config.mpc.structure)
 
     def controller(self, values: dict[str, float], region: int, regions: RegionTable, *,
-                   mpc: dict, dt_s: float, lpv: LPVModel | None,
-                   mpc_cfg: MPCConfig | None) -> Controller:
-        return region_mpc(self.name, region, self.weights(values), regions, lpv, mpc_cfg)
+                   config: ControllerConfig, dt_s: float, lpv: LPVModel | None) -> Controller:
+        return region_mpc(self.name, region, self.weights(values), regions, lpv, config.mpc)
 
     def design_gain(self, lpv: LPVModel | None) -> DesignGain:
         """The model's steady-state gain at the operating point."""
@@ -109,7 +108,7 @@ class MPCFamily:
 
 class PIFamily:
     """The PI baseline: searches the gains kp_vgt, ki_vgt, kp_egr, ki_egr (tuning.pi)
-    within the mpc section's input bounds u_min, u_max [%]; no model."""
+    within the loop's input bounds (its ControllerConfig's); no model."""
 
     name = "pi"
     model = "pi"
@@ -122,16 +121,15 @@ class PIFamily:
         space = tuning.need("pi_space")
         return space.start_log10, space.bounds_log10
 
-    def design_model(self, mpc: dict, lpv_table: pd.DataFrame | None, lpv_source: str
-                     ) -> tuple[None, None]:
-        return None, None
+    def design_model(self, config: ControllerConfig, lpv_table: pd.DataFrame | None,
+                     lpv_source: str) -> None:
+        return None
 
     def controller(self, values: dict[str, float], region: int, regions: RegionTable, *,
-                   mpc: dict, dt_s: float, lpv: LPVModel | None,
-                   mpc_cfg: MPCConfig | None) -> Controller:
+                   config: ControllerConfig, dt_s: float, lpv: LPVModel | None) -> Controller:
         gains = pd.DataFrame([{"region": region, **values}])
         return build_controller(self.name, pi_gains=gains, regions=regions, dt_s=dt_s,
-                                u_min=mpc["u_min"], u_max=mpc["u_max"])
+                                bounds=config.bounds)
 
     def design_gain(self, lpv: LPVModel | None) -> DesignGain:
         """The PI's pairing (EGR on x_egr, VGT on p_im) everywhere."""

@@ -50,6 +50,7 @@ from airpath.engine.model import OUT
 from airpath.engine.params import EngineParams
 from airpath.engine.simulate import Plant, PlantState
 from airpath.errors import InputError
+from airpath.tuning.config import LimitSettings
 from airpath.tuning.experiment import step_cases, step_response_metrics, tip_in_out_steps
 from airpath.tuning.objective import OUTPUTS, effective_t90_s
 from airpath.units import PA_PER_BAR
@@ -61,49 +62,6 @@ TABLE_COLUMNS = ("region", "point", "speed_rpm", "fuel_mm3", "fuel_to_mm3", "cas
                  "t90_s", "t90_eff_s", "t90_first_s", "overshoot_pct", "steady_state_error_pct",
                  "max_progress", "status", "objective_s", "objective_ff_s", "iterations",
                  "evaluations", "converged", "n_blocks", "run_time_cpu_s")
-
-
-@dataclass(frozen=True)
-class LimitSettings:
-    """Block layout, move penalty and solver settings of :func:`response_limit` (config
-    ``tuning.limits``; see the module docstring)."""
-
-    block_s: float = 0.1
-    fine_s: float = 2.0
-    growth: float = 1.5
-    max_block_s: float = 2.0
-    move_weight_s: float = 0.01
-    fd_step_pct: float = 0.1
-    max_iterations: int = 20
-    solver: str = "least_squares"
-
-    def __post_init__(self):
-        for name in ("block_s", "max_block_s", "fd_step_pct"):
-            if not getattr(self, name) > 0:
-                raise InputError("config: tuning.limits", name, "a positive number",
-                                 getattr(self, name))
-        if not self.fine_s >= 0:
-            raise InputError("config: tuning.limits", "fine_s", ">= 0", self.fine_s)
-        if not self.growth >= 1:
-            raise InputError("config: tuning.limits", "growth", ">= 1", self.growth)
-        if not self.move_weight_s >= 0:
-            raise InputError("config: tuning.limits", "move_weight_s", ">= 0",
-                             self.move_weight_s)
-        if self.solver not in ("least_squares", "l-bfgs-b"):
-            raise InputError("config: tuning.limits", "solver", "least_squares or l-bfgs-b",
-                             self.solver)
-        if not self.max_iterations >= 1:
-            raise InputError("config: tuning.limits", "max_iterations", ">= 1",
-                             self.max_iterations)
-
-    @classmethod
-    def from_config(cls, cfg: dict | None, source: str = "config: tuning.limits"
-                    ) -> LimitSettings:
-        cfg = dict(cfg or {})
-        unknown = sorted(set(cfg) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise InputError("config: tuning.limits", unknown[0], "a known setting", "unknown")
-        return cls(**cfg)
 
 
 def block_layout(n_samples: int, dt_s: float, block_s: float = 0.1, fine_s: float = 2.0,

@@ -17,10 +17,11 @@ import numpy as np
 import pandas as pd
 
 from airpath.control.base import Controller
+from airpath.control.factory import ControllerConfig
 from airpath.engine.params import EngineParams
+from airpath.engine.simulate import Numerics
 from airpath.engine.torque import OperatingMaps
 from airpath.lpv import LPVModel
-from airpath.mpc import MPCConfig
 from airpath.regions import OperatingPoint, RegionTable, region_at, representative_points
 from airpath.tuning.config import TuningConfig
 from airpath.tuning.experiment import (
@@ -54,23 +55,22 @@ class RegionCandidates:
 
     MPC families take the parameters of airpath.tuning.experiment.mpc_weights (tuning's
     x_egr_scale, p_im_scale_bar); "pi" takes the gains kp_vgt, ki_vgt, kp_egr, ki_egr
-    (airpath.tuning.families). mpc: the config's mpc section (for the PI only u_min, u_max [%]
-    are read).
+    (airpath.tuning.families). config: the MPC's config (the MPCs) and the loop's bounds;
+    lpv: the MPC's design model.
     """
 
     def __init__(self, family: str, region: int, regions: RegionTable, tuning: TuningConfig,
-                 mpc: dict, dt_s: float, lpv: LPVModel | None = None,
-                 mpc_cfg: MPCConfig | None = None):
+                 config: ControllerConfig, dt_s: float, lpv: LPVModel | None = None):
         self.family = tuned_family(family, tuning)
         self.region = int(region)
         self.regions = single_region_table(regions, region)   # once, not per candidate
-        self.mpc = mpc
+        self.config = config
         self.dt_s = dt_s
-        self.lpv, self.mpc_cfg = lpv, mpc_cfg
+        self.lpv = lpv
 
     def __call__(self, values: dict[str, float]) -> Controller:
-        return self.family.controller(values, self.region, self.regions, mpc=self.mpc,
-                                      dt_s=self.dt_s, lpv=self.lpv, mpc_cfg=self.mpc_cfg)
+        return self.family.controller(values, self.region, self.regions, config=self.config,
+                                      dt_s=self.dt_s, lpv=self.lpv)
 
 
 def certificate_linearizations(params: EngineParams, maps: OperatingMaps, regions: RegionTable,
@@ -110,7 +110,7 @@ def certificate_columns(candidates: RegionCandidates, values: dict[str, float], 
 
 def tune_pair(family: str, region: int, *, params: EngineParams, maps: OperatingMaps,
               regions: RegionTable, cycle: pd.DataFrame, limits: pd.DataFrame,
-              tuning: TuningConfig, numerics: dict, mpc: dict,
+              tuning: TuningConfig, numerics: Numerics, config: ControllerConfig,
               lpv_table: pd.DataFrame | None = None, lpv_source: str = "LPV table",
               cycle_limit: pd.DataFrame | None = None,
               log: logging.Logger | None = None) -> dict:
@@ -119,19 +119,20 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
     family: "mpc_A" | "mpc_B" | "mpc_C" (needs lpv_table, the model's LPV artefact) or "pi".
     cycle: the tuning cycle's trajectory; limits: the region's response limits; tuning: the
     family's tuning config (its search space: tuning.search for the MPC, tuning.pi for the
-    PI); numerics: dt_control_s [s], substeps; mpc: the config's mpc section (for the
-    PI its bounds u_min, u_max, x_min, x_max); cycle_limit: the plant's causal limit over the
+    PI); numerics: the period and RK4 sub-steps; config: the MPC's config (the MPCs) and the
+    loop's bounds (the input bounds the PI keeps; the state bounds the windows' violations are
+    measured against); cycle_limit: the plant's causal limit over the
     calibration segment (airpath.tuning.cycle_limits), the travel reference of the windows
     (None: feed-forward only's). A region without a grid node keeps the start values
     (empty_region_row).
     """
     log = log or logging.getLogger(__name__)
-    tun, dt, substeps = tuning, numerics["dt_control_s"], numerics["substeps"]
+    tun, dt, substeps = tuning, numerics.dt_control_s, numerics.substeps
     points = representative_points(regions, region, tun.need("points_per_region"))
     fam = tuned_family(family, tun)
     start, bounds = fam.search_space(tun)
-    lpv, cfg = fam.design_model(mpc, lpv_table, lpv_source)
-    candidates = RegionCandidates(family, region, regions, tun, mpc, dt, lpv, cfg)
+    lpv = fam.design_model(config, lpv_table, lpv_source)
+    candidates = RegionCandidates(family, region, regions, tun, config, dt, lpv)
     model = fam.model
     slowest_mode_s = tun.need("slowest_mode_s")
 
@@ -165,7 +166,8 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
     result = tune_region(params, maps, points, candidates, tun, dict(start), dict(bounds),
                          dt, substeps, log=log, label=f"{family} region {region}",
                          linearizations=lins, limits=limits, cycle_windows=windows,
-                         cycle_cfg=cycle_cfg, x_bounds=(mpc["x_min"], mpc["x_max"]))
+                         cycle_cfg=cycle_cfg,
+                         x_bounds=(config.bounds.x_min, config.bounds.x_max))
     row = result_row(model, region, result, points, spec=tuning_spec(tun))
     row.update(limit_columns(limits, points))
     row.update(certificate_columns(candidates, result.weights, lins, excluded, slowest_mode_s))
