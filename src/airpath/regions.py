@@ -37,18 +37,18 @@ class RegionThresholds:
     x_egr_threshold: float
 
     @classmethod
-    def from_config(cls, cfg, source: str = "config") -> RegionThresholds:
+    def from_config(cls, section, source: str = "config") -> RegionThresholds:
         """From a mapping with the keys speed_threshold_rpm, fuel_threshold_mm3, x_egr_threshold."""
         vals = {}
         for key in ("speed_threshold_rpm", "fuel_threshold_mm3", "x_egr_threshold"):
-            if key not in cfg:
+            if key not in section:
                 raise InputError(source, key, "present", "missing")
             try:
-                vals[key] = float(cfg[key])
+                vals[key] = float(section[key])
             except (TypeError, ValueError):
-                raise InputError(source, key, "a number", cfg[key]) from None
+                raise InputError(source, key, "a number", section[key]) from None
             if not np.isfinite(vals[key]):
-                raise InputError(source, key, "a finite number", cfg[key])
+                raise InputError(source, key, "a finite number", section[key])
         return cls(**vals)
 
 

@@ -437,18 +437,18 @@ def published_pipe_conductance(published: dict, k_f: float) -> float:
     )
 
 
-def _from_engine_section(engine_cfg: dict, base_dir: str | Path = ".") -> EngineParams:
+def _from_engine_section(section: dict, base_dir: str | Path = ".") -> EngineParams:
     """EngineParams.from_config's work (the section already schema-checked)."""
-    path = Path(base_dir) / engine_cfg["parameters_file"]
-    thermal = ThermalSpec(**engine_cfg.get("thermal", {}))
+    path = Path(base_dir) / section["parameters_file"]
+    thermal = ThermalSpec(**section.get("thermal", {}))
     return build_params(
         read_published_parameters(path),
-        displacement_l=engine_cfg["displacement_l"],
-        n_cyl=engine_cfg["n_cyl"],
-        rated_speed_rpm=engine_cfg["rated_speed_rpm"],
+        displacement_l=section["displacement_l"],
+        n_cyl=section["n_cyl"],
+        rated_speed_rpm=section["rated_speed_rpm"],
         thermal=thermal,
-        fuel_density_mg_per_mm3=engine_cfg["fuel_density_mg_per_mm3"],
-        overrides=engine_cfg.get("overrides") or None,
+        fuel_density_mg_per_mm3=section["fuel_density_mg_per_mm3"],
+        overrides=section.get("overrides") or None,
         source="config: engine",
-        turbine_efficiency=engine_cfg.get("turbine_efficiency", "smooth"),
+        turbine_efficiency=section.get("turbine_efficiency", "smooth"),
     )

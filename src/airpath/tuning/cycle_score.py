@@ -47,21 +47,22 @@ class CycleObjectiveConfig:
     error_max_ratio: float = 1.0
 
     @classmethod
-    def from_config(cls, cfg: dict, evaluation_window_s=None,
+    def from_config(cls, section: dict, evaluation_window_s=None,
                     source: str = "config: tuning.cycle") -> CycleObjectiveConfig:
-        seg = tuple(float(v) for v in cfg["segment_s"])
+        seg = tuple(float(v) for v in section["segment_s"])
         if len(seg) != 2 or not seg[0] < seg[1]:
-            raise InputError(source, "segment_s", "[start, end] with start < end", cfg["segment_s"])
+            raise InputError(source, "segment_s", "[start, end] with start < end",
+                             section["segment_s"])
         if evaluation_window_s is not None:
             a, b = (float(v) for v in evaluation_window_s)
             if seg[0] < b and a < seg[1]:
                 raise InputError(source, "segment_s", f"a segment disjoint from the evaluation "
                                  f"window closed_loop.window_s [{a:g}, {b:g}] s", list(seg))
         # The optional weights default to the dataclass's own values.
-        optional = {f.name: float(cfg[f.name]) for f in fields(cls)
-                    if f.default is not MISSING and f.name in cfg}
-        out = cls(cycle=str(cfg["cycle"]), segment_s=seg, window_s=float(cfg["window_s"]),
-                  warm_up_s=float(cfg["warm_up_s"]), n_windows=int(cfg["n_windows"]),
+        optional = {f.name: float(section[f.name]) for f in fields(cls)
+                    if f.default is not MISSING and f.name in section}
+        out = cls(cycle=str(section["cycle"]), segment_s=seg, window_s=float(section["window_s"]),
+                  warm_up_s=float(section["warm_up_s"]), n_windows=int(section["n_windows"]),
                   **optional)
         if not out.norm_p >= 1:
             raise InputError(source, "norm_p", "a number >= 1", out.norm_p)
