@@ -45,6 +45,7 @@ benchmarks/cycle_limit.py), many times slower (docs/cycle-limits.md has both mea
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -286,6 +287,76 @@ def _output_sensitivities(F, G, C, seg_starts, seg_lengths, blocks, nv, interpol
     return jy
 
 
+class _HorizonLayout:
+    """What a horizon problem's structure fixes (blocks, linearisation points, the delay lines'
+    slots, the bounds and the moves' Jacobian): the same for every re-solve of a run."""
+
+
+@functools.lru_cache(maxsize=8)
+def _horizon_layout(plant: Plant, blocks_bytes: bytes, lin_every: int, move_weight: float,
+                    u_min: tuple, u_max: tuple, n_history: int) -> _HorizonLayout:
+    """The _HorizonLayout of ``blocks`` (int64 block index per sample, as bytes) on ``plant``;
+    its arrays are read-only (shared by the problems of a run)."""
+    lay = _HorizonLayout()
+    lay.blocks = np.frombuffer(blocks_bytes, dtype=np.int64)
+    lay.h = lay.blocks.size
+    lay.nb = int(lay.blocks[-1]) + 1
+    lay.nv = 2 * lay.nb
+    lay.starts = np.r_[0, np.nonzero(np.diff(lay.blocks))[0] + 1]
+    lay.lengths = np.diff(np.r_[lay.starts, lay.h])
+    # linearisation points: every block's first sample, and every lin_every samples
+    pts = set(lay.starts.tolist())
+    if lin_every:
+        pts |= set(range(0, lay.h, int(lin_every)))
+    lay.seg_starts = np.array(sorted(pts))
+    lay.seg_lengths = np.diff(np.r_[lay.seg_starts, lay.h])
+    lay.w_m = math.sqrt(float(move_weight)) / 100.0
+    lay.lo = np.tile(np.asarray(u_min, float), lay.nb)
+    lay.hi = np.tile(np.asarray(u_max, float), lay.nb)
+    l_e, l_v = lay.n_lag = input_lags(plant)
+    # The lags (periods back, 0 = this period's command) each input's delay line reads
+    # within one period: in sub-step j the command of ceil((d - j) / substeps) periods ago.
+    n_sub = plant.substeps
+    lay.read_lags = tuple(sorted({math.ceil((d - j) / n_sub) for j in range(n_sub)})
+                          for d in (plant.d_egr, plant.d_vgt))
+    # Ring slot (pos - m) holds the command of ceil(m / substeps) periods ago (as
+    # airpath.engine.linearize builds it); any pos >= ring keeps the indices non-negative.
+    lay.ring_pos = plant.ring * n_sub
+    lay.slot = np.array([(lay.ring_pos - j) % plant.ring for j in range(1, plant.ring + 1)])
+    lay.lag_of_slot = np.array([math.ceil(j / n_sub) for j in range(1, plant.ring + 1)])
+    # The commands of the periods k-1, k-2, ... at each linearisation point k: rows of
+    # [history oldest first, the horizon's inputs] (n_history + h, 2).
+    need = max(l_e, l_v)
+    lay.lag_rows = n_history + lay.seg_starts[:, None] - np.arange(1, need + 1)[None, :]
+    # Perturbed directions: the plant states, the lags the period reads and u_k if it is
+    # read within the period (the others' columns are exactly zero).
+    lay.dirs = list(range(NX)) + [NX + i - 1 for i in lay.read_lags[0] if i > 0] + [
+        NX + l_e + i - 1 for i in lay.read_lags[1] if i > 0]
+    lay.dirs_u = [i for i in (0, 1) if 0 in lay.read_lags[i]]
+    lay.floor = np.concatenate([STATE_SCALE, np.full(l_e + l_v, INPUT_SCALE_PCT)])
+    # residual rows: p_im (h), x_egr (h), moves (nv); the moves' Jacobian is constant
+    d = np.eye(lay.nv)
+    d[np.arange(2, lay.nv), np.arange(lay.nv - 2)] = -1.0
+    lay.move_jac = lay.w_m * d
+    for v in lay.__dict__.values():
+        if isinstance(v, np.ndarray):
+            v.flags.writeable = False
+    return lay
+
+
+@numba.njit(cache=True)
+def _series_segments(x, buf, pos, n_sub, h, speed, fuel_mg, u_e, u_v, p, transient, d_egr,
+                     d_vgt, seg_starts, seg_lengths, xs, y):
+    """series_one over the horizon segment by segment: xs (n_seg, NX) gets the state at each
+    segment's start, y (h, NY) the outputs; returns the ring position."""
+    for b in range(seg_starts.size):
+        k, n = seg_starts[b], seg_lengths[b]
+        xs[b, :] = x
+        pos = series_one(x, buf, pos, n_sub, h, speed[k:k + n], fuel_mg[k:k + n],
+                         u_e[k:k + n], u_v[k:k + n], p, transient, d_egr, d_vgt, y[k:k + n])
+    return pos
+
+
 class HorizonProblem:
     """The horizon problem of one re-solve: from the plant state ``state`` (not modified), with
     speed, fuel (h,) and targets (h, 2) over the horizon, the inputs of the periods before
@@ -307,40 +378,17 @@ class HorizonProblem:
             raise InputError("cycle limits", "speed_rpm/fuel_mm3", "finite values")
         self.ref = np.asarray(ref, float)
         self.history = np.asarray(history, float)
-        self.blocks = np.asarray(blocks)
-        self.h = self.speed.size
-        self.nb = int(self.blocks[-1]) + 1
-        self.nv = 2 * self.nb
-        self.starts = np.r_[0, np.nonzero(np.diff(self.blocks))[0] + 1]
-        self.lengths = np.diff(np.r_[self.starts, self.h])
-        # linearisation points: every block's first sample, and every lin_every samples
-        pts = set(self.starts.tolist())
-        if lin_every:
-            pts |= set(range(0, self.h, int(lin_every)))
-        self.seg_starts = np.array(sorted(pts))
-        self.seg_lengths = np.diff(np.r_[self.seg_starts, self.h])
+        lay = _horizon_layout(plant, np.asarray(blocks, dtype=np.int64).tobytes(), int(lin_every),
+                              float(move_weight), tuple(np.asarray(u_min, float).tolist()),
+                              tuple(np.asarray(u_max, float).tolist()), self.history.shape[0])
+        if lay.h != self.speed.size:
+            raise InputError("cycle limits", "blocks", f"one block index per sample "
+                             f"({self.speed.size})", lay.h)
+        self.__dict__.update(lay.__dict__)
         self.dt = plant.dt_s
         self.w_p = math.sqrt(self.dt) / float(scale[0])
         self.w_x = math.sqrt(self.dt) / float(scale[1])
-        self.w_m = math.sqrt(float(move_weight)) / 100.0
-        self.lo = np.tile(np.asarray(u_min, float), self.nb)
-        self.hi = np.tile(np.asarray(u_max, float), self.nb)
-        self.n_lag = input_lags(plant)
         self.interpolate = interpolate
-        # The lags (periods back, 0 = this period's command) each input's delay line reads
-        # within one period: in sub-step j the command of ceil((d - j) / substeps) periods ago.
-        n_sub = plant.substeps
-        self.read_lags = tuple(sorted({math.ceil((d - j) / n_sub) for j in range(n_sub)})
-                               for d in (plant.d_egr, plant.d_vgt))
-        # Ring slot (pos - m) holds the command of ceil(m / substeps) periods ago (as
-        # airpath.engine.linearize builds it); any pos >= ring keeps the indices non-negative.
-        self.ring_pos = plant.ring * n_sub
-        self.slot = np.array([(self.ring_pos - j) % plant.ring for j in range(1, plant.ring + 1)])
-        self.lag_of_slot = np.array([math.ceil(j / n_sub) for j in range(1, plant.ring + 1)])
-        # residual rows: p_im (h), x_egr (h), moves (nv); the moves' Jacobian is constant
-        d = np.eye(self.nv)
-        d[np.arange(2, self.nv), np.arange(self.nv - 2)] = -1.0
-        self.move_jac = self.w_m * d
         self.n_sims = 0     # horizon simulations (one engine each)
         self.n_lin = 0      # batched linearisations
         self.periods = 0    # engine-periods simulated in all (the cost)
@@ -389,11 +437,8 @@ class HorizonProblem:
         u_v = np.ascontiguousarray(vgt_closed_to_open_pct(u[:, 1]))
         xs = np.empty((self.seg_starts.size, NX))
         y = np.empty((self.h, NY))
-        for b, (k, n) in enumerate(zip(self.seg_starts, self.seg_lengths, strict=True)):
-            xs[b] = x
-            pos = series_one(x, buf, pos, p.substeps, p.h, self.speed[k:k + n],
-                             self.fuel_mg[k:k + n], u_e[k:k + n], u_v[k:k + n], p.p,
-                             p.transient, p.d_egr, p.d_vgt, y[k:k + n])
+        _series_segments(x, buf, pos, p.substeps, p.h, self.speed, self.fuel_mg, u_e, u_v, p.p,
+                         p.transient, p.d_egr, p.d_vgt, self.seg_starts, self.seg_lengths, xs, y)
         self.n_sims += 1
         self.periods += self.h
         r = self._residuals(y[None], z[None])[0]
@@ -404,15 +449,6 @@ class HorizonProblem:
         return out
 
     # -- linearisation ----------------------------------------------------------------------
-    def _lags(self, u: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """The commands of the periods k-1, k-2, ... (EGR, VGT % closed) from the per-sample
-        inputs u (h, 2) and the history."""
-        l_e, l_v = self.n_lag
-        full = np.concatenate([self.history[::-1], u[:k]])     # oldest first, up to k-1
-        need = max(l_e, l_v)
-        last = full[-need:][::-1] if need else full[:0]
-        return last[:l_e, 0].copy(), last[:l_v, 1].copy()
-
     def jacobian(self, z: np.ndarray, xs: np.ndarray) -> np.ndarray:
         """Jacobian (2h + nv, nv) of the residuals at z, from the plant's one-period Jacobian
         at each linearisation point (states xs (n_seg, NX) there), frozen until the next."""
@@ -421,19 +457,13 @@ class HorizonProblem:
         ns = NX + l_e + l_v             # [plant states, EGR lags 1..l_e, VGT lags 1..l_v]
         u = self.sequence(z)
         n_seg = self.seg_starts.size
-        s0 = np.empty((n_seg, ns))
         u0 = u[self.seg_starts]
-        for b, k in enumerate(self.seg_starts):
-            le, lv = self._lags(u, k)
-            s0[b] = np.concatenate([xs[b], le, lv])
-        # Perturbed directions: the plant states, the lags the period reads and u_k if it is
-        # read within the period (the others' columns are exactly zero).
-        dirs = list(range(NX)) + [NX + i - 1 for i in self.read_lags[0] if i > 0] + [
-            NX + l_e + i - 1 for i in self.read_lags[1] if i > 0]
-        dirs_u = [i for i in (0, 1) if 0 in self.read_lags[i]]
+        past = np.concatenate([self.history[::-1], u])     # oldest first
+        s0 = np.concatenate([xs, past[self.lag_rows[:, :l_e], 0],
+                             past[self.lag_rows[:, :l_v], 1]], axis=1)
+        dirs, dirs_u, floor = self.dirs, self.dirs_u, self.floor
         n_d = len(dirs) + len(dirs_u)
         m = n_d + 1
-        floor = np.concatenate([STATE_SCALE, np.full(l_e + l_v, INPUT_SCALE_PCT)])
         step_s = REL_STEP * np.maximum(np.abs(s0), floor)                 # (n_seg, ns)
         step_u = REL_STEP * np.maximum(np.abs(u0), INPUT_SCALE_PCT)       # (n_seg, 2)
         S = np.repeat(s0[:, None, :], m, axis=1)                          # (n_seg, m, ns)
