@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from airpath.errors import InputError
+from airpath.errors import InputError, section_spec
 
 FIELDS = ("u_min", "u_max", "x_min", "x_max")
 SOURCE = "config mpc"
@@ -76,14 +76,4 @@ class ControlBounds:
     def from_config(cls, section: dict, source: str = "config: mpc") -> ControlBounds:
         """From the bounds of the mpc section (u_min and u_max, x_min and x_max where given;
         another key is an error); InputError naming the field."""
-        section = dict(section or {})
-        for key in section:
-            if key not in FIELDS:
-                raise InputError(source, key, f"one of {list(FIELDS)}", "an unknown key")
-        for key in ("u_min", "u_max"):
-            if key not in section:
-                raise InputError(source, key, "a list of 2 numbers [%]", "missing")
-        try:
-            return cls(**section)
-        except InputError as exc:
-            raise InputError(source, exc.field, exc.expected, exc.got) from None
+        return section_spec(cls, section, source)

@@ -39,3 +39,23 @@ def nested_section(cls, section, source: str, parent: str, name: str):
         if k not in known:
             raise InputError(source, k, f"one of {sorted(known)}", "unknown key")
     return cls(**section)
+
+
+def section_spec(cls, section, source: str):
+    """The frozen dataclass ``cls`` built from a config section's keys: InputError(source,
+    key, ...) for an unknown key or a missing field without a default, and a value the
+    dataclass rejects re-raised with ``source``."""
+    from dataclasses import MISSING, fields
+
+    section = dict(section or {})
+    names = [f.name for f in fields(cls)]
+    for key in section:
+        if key not in names:
+            raise InputError(source, key, f"one of {names}", "an unknown key")
+    for f in fields(cls):
+        if f.name not in section and f.default is MISSING and f.default_factory is MISSING:
+            raise InputError(source, f.name, "a value", "missing")
+    try:
+        return cls(**section)
+    except InputError as exc:
+        raise InputError(source, exc.field, exc.expected, exc.got) from None

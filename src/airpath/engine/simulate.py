@@ -29,7 +29,7 @@ from airpath.engine.model import (
     step_one,
 )
 from airpath.engine.params import EngineParams
-from airpath.errors import InputError
+from airpath.errors import InputError, section_spec
 from airpath.units import PA_PER_BAR, vgt_closed_to_open_pct, vgt_open_to_closed_pct
 
 
@@ -53,18 +53,7 @@ class Numerics:
     def from_config(cls, section: dict, source: str = "config: numerics") -> Numerics:
         """From the section (both fields; another key is an error); InputError naming the
         field."""
-        section = dict(section or {})
-        names = ("dt_control_s", "substeps")
-        for key in section:
-            if key not in names:
-                raise InputError(source, key, f"one of {list(names)}", "an unknown key")
-        for key in names:
-            if key not in section:
-                raise InputError(source, key, "a value", "missing")
-        try:
-            return cls(**section)
-        except InputError as exc:
-            raise InputError(source, exc.field, exc.expected, exc.got) from None
+        return section_spec(cls, section, source)
 
 
 @dataclass
