@@ -91,3 +91,20 @@ def test_bad_bounds_name_the_file_and_the_field(section, field):
     with pytest.raises(InputError) as exc:
         ControlBounds.from_config(section, source="cfg.yaml: mpc")
     assert exc.value.source == "cfg.yaml: mpc" and exc.value.field == field
+
+
+def test_an_mpc_config_brings_its_own_bounds():
+    from airpath.mpc import MPCConfig
+    from airpath.report.tables import constraint_violations
+
+    cfg = MPCConfig(u_max=(90.0, 95.0))
+    assert ControllerConfig(cfg).bounds == cfg.bounds
+    with pytest.raises(InputError):   # bounds other than the MPC's own
+        ControllerConfig(cfg, ControlBounds((0.0, 0.0), (100.0, 100.0)))
+    with pytest.raises(InputError):   # not a config section
+        ControllerConfig.from_config(["u_min", "u_max"])
+    run = pd.DataFrame({"p_im_bar": [1.0], "x_egr": [0.1], "u_egr_pct": [50.0],
+                        "u_vgt_pct": [50.0]})
+    assert constraint_violations(run, cfg.bounds)["max_violation_u_pct"] == 0.0
+    with pytest.raises(InputError):   # violations need the state bounds
+        constraint_violations(run, ControlBounds((0.0, 0.0), (100.0, 100.0)))

@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RULES = ROOT / "workflow" / "rules"
 # helpers of common.smk whose return value is canonical()
 CANONICAL_HELPERS = ("canonical(", "controller_params", "tuning_params(", "limits_params(",
-                     "plant_params(", "mpc_params(", "input_bounds(")
+                     "plant_params(", "mpc_params(", "input_bounds(", "control_bounds(")
 CONFIG_NAMES = re.compile(r"\b(config|ROBUST|CONTROLLERS|CYCLES|MODELS)\b")
 
 

@@ -45,8 +45,12 @@ def section_spec(cls, section, source: str):
     """The frozen dataclass ``cls`` built from a config section's keys: InputError(source,
     key, ...) for an unknown key or a missing field without a default, and a value the
     dataclass rejects re-raised with ``source``."""
+    from collections.abc import Mapping
     from dataclasses import MISSING, fields
 
+    if section is not None and not isinstance(section, Mapping):
+        raise InputError(source, cls.__name__, "a mapping (a config section)",
+                         type(section).__name__)
     section = dict(section or {})
     names = [f.name for f in fields(cls)]
     for key in section:

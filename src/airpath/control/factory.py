@@ -26,11 +26,21 @@ class ControllerConfig:
     mpc: MPCConfig | None = None
     bounds: ControlBounds | None = None
 
+    def __post_init__(self):
+        if self.mpc is not None:
+            if self.bounds is None:
+                object.__setattr__(self, "bounds", self.mpc.bounds)
+            elif self.bounds != self.mpc.bounds:
+                raise InputError("controller config", "bounds", "the MPC config's own bounds",
+                                 self.bounds)
+
     @classmethod
     def from_config(cls, section: dict | None, source: str = "config: mpc") -> ControllerConfig:
         """From the config a rule gives its controllers (common.smk: the MPC's section, the
         input bounds alone, or nothing for feed-forward only): an MPCConfig and its bounds,
         the bounds alone (airpath.bounds.FIELDS keys only), or neither."""
+        if section is not None and not isinstance(section, dict):
+            raise InputError(source, "mpc", "a mapping (a config section)", type(section).__name__)
         section = dict(section or {})
         if not section:
             return cls()

@@ -45,9 +45,11 @@ class Numerics:
         dt, n = self.dt_control_s, self.substeps
         if isinstance(dt, bool) or not isinstance(dt, int | float) or not 0 < dt < float("inf"):
             raise InputError("config: numerics", "dt_control_s", "a number > 0 [s]", dt)
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        if (isinstance(n, bool) or not isinstance(n, int | float) or n != int(n)
+                or int(n) < 1):
             raise InputError("config: numerics", "substeps", "an integer >= 1", n)
         object.__setattr__(self, "dt_control_s", float(dt))
+        object.__setattr__(self, "substeps", int(n))
 
     @classmethod
     def from_config(cls, section: dict, source: str = "config: numerics") -> Numerics:

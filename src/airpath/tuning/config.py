@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from airpath.errors import InputError
+from airpath.errors import InputError, section_spec
 from airpath.tuning.cycle_score import CycleObjectiveConfig
 
 SOURCE = "config: tuning"
@@ -88,8 +88,8 @@ class ExamplePoint:
 
 @dataclass(frozen=True)
 class LimitSettings:
-    """Block layout, move penalty and solver settings of :func:`response_limit` (config
-    ``tuning.limits``; see the module docstring)."""
+    """Block layout, move penalty and solver settings of the plant's response limit
+    (airpath.tuning.limits.response_limit; config ``tuning.limits``)."""
 
     block_s: float = 0.1
     fine_s: float = 2.0
@@ -122,11 +122,7 @@ class LimitSettings:
     @classmethod
     def from_config(cls, cfg: dict | None, source: str = "config: tuning.limits"
                     ) -> LimitSettings:
-        cfg = dict(cfg or {})
-        unknown = sorted(set(cfg) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise InputError("config: tuning.limits", unknown[0], "a known setting", "unknown")
-        return cls(**cfg)
+        return section_spec(cls, cfg, source)
 
 
 @dataclass(frozen=True)

@@ -317,7 +317,7 @@ def _horizon_layout(plant: Plant, blocks_bytes: bytes, lin_every: int, move_weig
     # The lags (periods back, 0 = this period's command) each input's delay line reads
     # within one period: in sub-step j the command of ceil((d - j) / substeps) periods ago.
     n_sub = plant.substeps
-    lay.read_lags = tuple(sorted({math.ceil((d - j) / n_sub) for j in range(n_sub)})
+    lay.read_lags = tuple(tuple(sorted({math.ceil((d - j) / n_sub) for j in range(n_sub)}))
                           for d in (plant.d_egr, plant.d_vgt))
     # Ring slot (pos - m) holds the command of ceil(m / substeps) periods ago (as
     # airpath.engine.linearize builds it); any pos >= ring keeps the indices non-negative.
@@ -327,12 +327,15 @@ def _horizon_layout(plant: Plant, blocks_bytes: bytes, lin_every: int, move_weig
     # The commands of the periods k-1, k-2, ... at each linearisation point k: rows of
     # [history oldest first, the horizon's inputs] (n_history + h, 2).
     need = max(l_e, l_v)
+    if n_history < need:
+        raise InputError("cycle limits", "history", f"the commands of the last {need} periods",
+                         n_history)
     lay.lag_rows = n_history + lay.seg_starts[:, None] - np.arange(1, need + 1)[None, :]
     # Perturbed directions: the plant states, the lags the period reads and u_k if it is
     # read within the period (the others' columns are exactly zero).
-    lay.dirs = list(range(NX)) + [NX + i - 1 for i in lay.read_lags[0] if i > 0] + [
-        NX + l_e + i - 1 for i in lay.read_lags[1] if i > 0]
-    lay.dirs_u = [i for i in (0, 1) if 0 in lay.read_lags[i]]
+    lay.dirs = tuple(range(NX)) + tuple(NX + i - 1 for i in lay.read_lags[0] if i > 0) + tuple(
+        NX + l_e + i - 1 for i in lay.read_lags[1] if i > 0)
+    lay.dirs_u = tuple(i for i in (0, 1) if 0 in lay.read_lags[i])
     lay.floor = np.concatenate([STATE_SCALE, np.full(l_e + l_v, INPUT_SCALE_PCT)])
     # residual rows: p_im (h), x_egr (h), moves (nv); the moves' Jacobian is constant
     d = np.eye(lay.nv)

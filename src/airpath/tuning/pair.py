@@ -21,6 +21,7 @@ from airpath.control.factory import ControllerConfig
 from airpath.engine.params import EngineParams
 from airpath.engine.simulate import Numerics
 from airpath.engine.torque import OperatingMaps
+from airpath.errors import InputError
 from airpath.lpv import LPVModel
 from airpath.regions import OperatingPoint, RegionTable, region_at, representative_points
 from airpath.tuning.config import TuningConfig
@@ -130,7 +131,11 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
     tun, dt, substeps = tuning, numerics.dt_control_s, numerics.substeps
     points = representative_points(regions, region, tun.need("points_per_region"))
     fam = tuned_family(family, tun)
-    start, bounds = fam.search_space(tun)
+    start, search_bounds = fam.search_space(tun)
+    if config.bounds is None or config.bounds.x_min is None:
+        raise InputError("tune_pair", "controller_config", "the input and state bounds "
+                         "(the windows' violations are measured against x_min, x_max)",
+                         config.bounds)
     lpv = fam.design_model(config, lpv_table, lpv_source)
     candidates = RegionCandidates(family, region, regions, tun, config, dt, lpv)
     model = fam.model
@@ -163,7 +168,7 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
                                     substeps, limit=cycle_limit)
     log.info("cycle windows (%s %g-%g s): %s", cycle_cfg.cycle, *cycle_cfg.segment_s,
              [(w.start_s, int(w.in_region.sum())) for w in windows])
-    result = tune_region(params, maps, points, candidates, tun, dict(start), dict(bounds),
+    result = tune_region(params, maps, points, candidates, tun, dict(start), dict(search_bounds),
                          dt, substeps, log=log, label=f"{family} region {region}",
                          linearizations=lins, limits=limits, cycle_windows=windows,
                          cycle_cfg=cycle_cfg,
