@@ -72,6 +72,13 @@ class ControlBounds:
         object.__setattr__(self, "u_min", u_min)
         object.__setattr__(self, "u_max", u_max)
 
+    def state(self, where: str) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(x_min, x_max); InputError naming ``where`` when only the input bounds are given."""
+        if self.x_min is None:
+            raise InputError(where, "x_min/x_max", "the soft state bounds",
+                             "the input bounds alone")
+        return self.x_min, self.x_max
+
     @classmethod
     def from_config(cls, section: dict, source: str = "config: mpc") -> ControlBounds:
         """From the bounds of the mpc section (u_min and u_max, x_min and x_max where given;

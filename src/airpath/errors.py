@@ -25,20 +25,12 @@ def nested_section(cls, section, source: str, parent: str, name: str):
     """The frozen dataclass ``cls`` of a nested config section: ``section`` itself when it is a
     ``cls`` already, the defaults for None, else built from the mapping's keys (its fields).
     InputError naming ``parent``'s field ``name`` for a non-mapping, ``source``'s key for an
-    unknown one."""
-    from dataclasses import fields
-
+    unknown one (section_spec)."""
     if isinstance(section, cls):
         return section
-    if section is None:
-        return cls()
-    if not isinstance(section, dict):
+    if section is not None and not isinstance(section, dict):
         raise InputError(parent, name, "a mapping", section)
-    known = {f.name for f in fields(cls)}
-    for k in section:
-        if k not in known:
-            raise InputError(source, k, f"one of {sorted(known)}", "unknown key")
-    return cls(**section)
+    return section_spec(cls, section, source)
 
 
 def section_spec(cls, section, source: str):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import pandas as pd
@@ -39,15 +40,14 @@ class ControllerConfig:
         """From the config a rule gives its controllers (common.smk: the MPC's section, the
         input bounds alone, or nothing for feed-forward only): an MPCConfig and its bounds,
         the bounds alone (airpath.bounds.FIELDS keys only), or neither."""
-        if section is not None and not isinstance(section, dict):
+        if section is not None and not isinstance(section, Mapping):
             raise InputError(source, "mpc", "a mapping (a config section)", type(section).__name__)
         section = dict(section or {})
         if not section:
             return cls()
         if set(section) <= set(BOUND_FIELDS):
             return cls(bounds=ControlBounds.from_config(section, source))
-        mpc = MPCConfig.from_config(section, source)
-        return cls(mpc=mpc, bounds=mpc.bounds)
+        return cls(mpc=MPCConfig.from_config(section, source))   # its bounds: __post_init__
 
 
 def _feed_forward(spec: ControllerSpec, **inputs) -> Controller:

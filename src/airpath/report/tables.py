@@ -6,7 +6,6 @@ import numpy as np
 import pandas as pd
 
 from airpath.bounds import ControlBounds
-from airpath.errors import InputError
 from airpath.metrics import (
     TRACKING_ERROR_COLUMNS,
     actuator_travel,
@@ -19,10 +18,7 @@ from airpath.metrics import (
 def constraint_violations(df: pd.DataFrame, bounds: ControlBounds) -> dict[str, float]:
     """Largest excursion of the true states beyond the soft bounds [bar, -] and of the applied
     inputs beyond the hard bounds [%] (0 when inside)."""
-    if bounds.x_min is None:
-        raise InputError("constraint violations", "x_min/x_max", "the soft state bounds",
-                         "the input bounds alone")
-    x_min, x_max, u_min, u_max = bounds.x_min, bounds.x_max, bounds.u_min, bounds.u_max
+    (x_min, x_max), u_min, u_max = bounds.state("constraint violations"), bounds.u_min, bounds.u_max
     p, x = df.p_im_bar.to_numpy(), df.x_egr.to_numpy()
     u = df[["u_egr_pct", "u_vgt_pct"]].to_numpy()
     return {

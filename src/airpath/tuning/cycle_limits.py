@@ -50,6 +50,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
+from types import SimpleNamespace
 
 import numba
 import numpy as np
@@ -287,17 +288,14 @@ def _output_sensitivities(F, G, C, seg_starts, seg_lengths, blocks, nv, interpol
     return jy
 
 
-class _HorizonLayout:
-    """What a horizon problem's structure fixes (blocks, linearisation points, the delay lines'
-    slots, the bounds and the moves' Jacobian): the same for every re-solve of a run."""
-
-
 @functools.lru_cache(maxsize=8)
 def _horizon_layout(plant: Plant, blocks_bytes: bytes, lin_every: int, move_weight: float,
-                    u_min: tuple, u_max: tuple, n_history: int) -> _HorizonLayout:
-    """The _HorizonLayout of ``blocks`` (int64 block index per sample, as bytes) on ``plant``;
-    its arrays are read-only (shared by the problems of a run)."""
-    lay = _HorizonLayout()
+                    u_min: tuple, u_max: tuple, n_history: int) -> SimpleNamespace:
+    """What a horizon problem's structure fixes (blocks, linearisation points, the delay
+    lines' slots, the bounds and the moves' Jacobian), the same for every re-solve of a run:
+    ``blocks`` an int64 block index per sample, as bytes, on ``plant``; the arrays read-only
+    (shared by the problems of a run)."""
+    lay = SimpleNamespace()
     lay.blocks = np.frombuffer(blocks_bytes, dtype=np.int64)
     lay.h = lay.blocks.size
     lay.nb = int(lay.blocks[-1]) + 1

@@ -132,10 +132,9 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
     points = representative_points(regions, region, tun.need("points_per_region"))
     fam = tuned_family(family, tun)
     start, search_bounds = fam.search_space(tun)
-    if config.bounds is None or config.bounds.x_min is None:
-        raise InputError("tune_pair", "controller_config", "the input and state bounds "
-                         "(the windows' violations are measured against x_min, x_max)",
-                         config.bounds)
+    if config.bounds is None:
+        raise InputError("tune_pair", "controller_config", "the input and state bounds", None)
+    x_bounds = config.bounds.state("tune_pair")   # the windows' violations
     lpv = fam.design_model(config, lpv_table, lpv_source)
     candidates = RegionCandidates(family, region, regions, tun, config, dt, lpv)
     model = fam.model
@@ -171,8 +170,7 @@ def tune_pair(family: str, region: int, *, params: EngineParams, maps: Operating
     result = tune_region(params, maps, points, candidates, tun, dict(start), dict(search_bounds),
                          dt, substeps, log=log, label=f"{family} region {region}",
                          linearizations=lins, limits=limits, cycle_windows=windows,
-                         cycle_cfg=cycle_cfg,
-                         x_bounds=(config.bounds.x_min, config.bounds.x_max))
+                         cycle_cfg=cycle_cfg, x_bounds=x_bounds)
     row = result_row(model, region, result, points, spec=tuning_spec(tun))
     row.update(limit_columns(limits, points))
     row.update(certificate_columns(candidates, result.weights, lins, excluded, slowest_mode_s))
