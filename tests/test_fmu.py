@@ -292,3 +292,51 @@ def test_a_failing_fmu_stops_its_job_and_leaves_no_partial_artefact(fmu_file, tm
                           text=True)
     assert plan.returncode == 0, plan.stderr[-2000:]
     assert "rule step_comparison:" in plan.stdout and "rule steady_state:" not in plan.stdout
+
+
+EXIT_SCRIPT = """
+import atexit, shutil, sys
+from fmpy.fmi2 import FMU2Slave
+import airpath.fmu.binaries as fb
+if sys.argv[2] == "unreleased":   # the extraction folders still go, the binary's state stays
+    atexit.unregister(fb.at_exit)
+    atexit.register(lambda: [shutil.rmtree(d, True) for _, d in fb._EXTRACTED.values()])
+md, unzip = fb.extracted(sys.argv[1])
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, instanceName="exit",
+                modelIdentifier=md.coSimulation.modelIdentifier)
+fb.loaded(fmu.dll._name)
+fmu.instantiate()
+fmu.terminate()
+fmu.freeInstance()
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind (.ci/run installs it)")
+def test_a_process_that_ran_a_pythonfmu_binary_exits_without_a_use_after_free(fmu_file,
+                                                                               tmp_path):
+    """pythonfmu 0.7's binary releases its state twice at exit (docs/fmu-pythonfmu-exit.md):
+    under valgrind, the process that leaves it unreleased shows the invalid access in the
+    binary's finalizePythonInterpreter; the same process with airpath's release at exit none."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "exit.py"
+    script.write_text(EXIT_SCRIPT)
+    env = {**os.environ, "PYTHONMALLOC": "malloc"}
+    runs = {}
+    for mode in ("released", "unreleased"):
+        log = tmp_path / f"{mode}.valgrind"
+        runs[mode] = (log, subprocess.Popen(
+            ["valgrind", f"--log-file={log}", sys.executable, str(script), str(fmu_file), mode],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+    for mode, (log, proc) in runs.items():
+        out = proc.communicate(timeout=600)[0]
+        assert proc.returncode == 0, out[-2000:]
+        text = log.read_text()
+        assert "ERROR SUMMARY" in text
+        runs[mode] = re.findall(r"Invalid (?:read|write)[^\n]*\n[^\n]*finalizePythonInterpreter",
+                                text)
+    assert runs["unreleased"], "valgrind saw no use-after-free: the check would not catch one"
+    assert not runs["released"], runs["released"]

@@ -13,16 +13,14 @@ time (timed after the first simulated second).
 
 from __future__ import annotations
 
-import atexit
-import shutil
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from airpath.engine.model import NY, OUT
 from airpath.errors import InputError
+from airpath.fmu.binaries import extracted, loaded
 from airpath.fmu.spec import INPUT_SIGNALS, OUTPUT_SIGNALS, FmuSpec, check_description
 from airpath.units import vgt_closed_to_open_pct
 
@@ -35,27 +33,6 @@ SETTLE_SIGNALS = ("p_im_bar", "x_egr")
 
 class FmuError(RuntimeError):
     """The FMU failed: the message names the FMU file, the simulated time and the variable."""
-
-
-_EXTRACTED: dict[str, tuple[object, str]] = {}
-
-
-def _cleanup() -> None:
-    for _, d in _EXTRACTED.values():
-        shutil.rmtree(d, ignore_errors=True)
-
-
-atexit.register(_cleanup)
-
-
-def _extracted(path: Path):
-    """(model description, unzip folder) of an FMU, extracted once per process and file."""
-    from fmpy import extract, read_model_description
-
-    key = str(path.resolve())
-    if key not in _EXTRACTED:
-        _EXTRACTED[key] = (read_model_description(key, validate=False), extract(key))
-    return _EXTRACTED[key]
 
 
 @dataclass
@@ -126,7 +103,7 @@ class FmuPlant:
                            f"number of the FMU's step_size_s {spec.step_size_s:g} s")
         self.n_comm = int(round(ratio))
         # the description extracted once per process, checked as the config check does
-        md, _ = _extracted(self.path)
+        md, _ = extracted(self.path)
         check_description(spec, "II" if self.transient else "I", md)
         self.md = md
         by_name = {v.name: v for v in md.modelVariables}
@@ -156,11 +133,12 @@ class FmuPlant:
     def _new_instance(self, start: dict[str, float] | None = None) -> _Instance:
         from fmpy.fmi2 import FMU2Slave
 
-        md, unzip = _extracted(self.path)
+        md, unzip = extracted(self.path)
         self._count += 1
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
                         modelIdentifier=md.coSimulation.modelIdentifier,
                         instanceName=f"airpath{self._count}")
+        loaded(fmu.dll._name)
         inst = _Instance(fmu)
         try:
             fmu.instantiate()
