@@ -295,12 +295,12 @@ def test_a_failing_fmu_stops_its_job_and_leaves_no_partial_artefact(fmu_file, tm
 
 
 EXIT_SCRIPT = """
-import atexit, shutil, sys
+import atexit, sys
 from fmpy.fmi2 import FMU2Slave
 import airpath.fmu.binaries as fb
 if sys.argv[2] == "unreleased":   # the extraction folders still go, the binary's state stays
     atexit.unregister(fb.at_exit)
-    atexit.register(lambda: [shutil.rmtree(d, True) for _, d in fb._EXTRACTED.values()])
+    atexit.register(fb.remove_extractions)
 md, unzip = fb.extracted(sys.argv[1])
 fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, instanceName="exit",
                 modelIdentifier=md.coSimulation.modelIdentifier)
@@ -331,12 +331,13 @@ def test_a_process_that_ran_a_pythonfmu_binary_exits_without_a_use_after_free(fm
         runs[mode] = (log, subprocess.Popen(
             ["valgrind", f"--log-file={log}", sys.executable, str(script), str(fmu_file), mode],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+    found = {}
     for mode, (log, proc) in runs.items():
         out = proc.communicate(timeout=600)[0]
         assert proc.returncode == 0, out[-2000:]
         text = log.read_text()
         assert "ERROR SUMMARY" in text
-        runs[mode] = re.findall(r"Invalid (?:read|write)[^\n]*\n[^\n]*finalizePythonInterpreter",
-                                text)
-    assert runs["unreleased"], "valgrind saw no use-after-free: the check would not catch one"
-    assert not runs["released"], runs["released"]
+        found[mode] = re.findall(r"Invalid (?:read|write)[^\n]*\n[^\n]*finalizePythonInterpreter",
+                                 text)
+    assert found["unreleased"], "valgrind saw no use-after-free: the check would not catch one"
+    assert not found["released"], found["released"]

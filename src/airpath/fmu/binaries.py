@@ -45,10 +45,14 @@ def release_pythonfmu_state() -> None:
         release()
 
 
-def at_exit() -> None:
-    release_pythonfmu_state()   # before the binaries' folders go
+def remove_extractions() -> None:
     for _, d in _EXTRACTED.values():
         shutil.rmtree(d, ignore_errors=True)
+
+
+def at_exit() -> None:
+    release_pythonfmu_state()   # before the binaries' folders go
+    remove_extractions()
 
 
 atexit.register(at_exit)
