@@ -186,7 +186,9 @@ tuning:                        # the study's Section IV, automated
                                # travel and fallback constraints stay hard
   search:
     method: cobyqa
-    max_evaluations: 20         # the study within 15 min on 2 cores (30: 17.5 min, 40: 20 min)
+    max_evaluations: 22         # per pair; at 20 the search missed weights the search before
+                               # the exact active-set steps found (5 pairs; at 22 none:
+                               # docs/calibration-search-budget.md); each evaluation ~0.4 s
     seed: 0
     start_log10: {x_egr_priority: -1.0, r_egr: 0.5, r_vgt: 1.0}   # near the best of a grid on the
                                # WHTC 1200-1800 s windows of regions 2 and 3

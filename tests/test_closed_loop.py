@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from airpath.closed_loop import run_closed_loop, step_trajectory
+from airpath.closed_loop import run_closed_loop, start_state, step_trajectory
 from airpath.control.base import FeedForwardOnly
 from airpath.control.mpc_controller import RegionScheduledMPC
 from airpath.control.pi import GainScheduledPI, PIGains
@@ -86,6 +86,18 @@ def test_harness_is_deterministic(params, small_study):
             for _ in range(2)]
     cols = [c for c in runs[0].columns if c != "solve_time_ms"]
     pd.testing.assert_frame_equal(runs[0][cols], runs[1][cols])
+
+
+def test_a_run_from_its_start_state_is_the_run_that_starts_itself(params, small_study):
+    # the calibration computes each cycle window's start once and passes it to every run
+    traj = step_trajectory(small_study["maps"], 1600.0, 50.0, 40.0, 0.1, 0.5, 0.02)
+    own = run_closed_loop(params, traj, FeedForwardOnly())
+    x0 = start_state(params, traj)
+    given = run_closed_loop(params, traj, FeedForwardOnly(), x0=x0)
+    cols = [c for c in own.columns if c != "solve_time_ms"]
+    pd.testing.assert_frame_equal(own[cols], given[cols], check_exact=True)
+    moved = run_closed_loop(params, traj, FeedForwardOnly(), x0=x0 * (1.0 + 1e-9))
+    assert not np.array_equal(own["p_im_bar"].to_numpy(), moved["p_im_bar"].to_numpy())
 
 
 def test_pi_anti_windup_keeps_inputs_in_bounds_and_recovers():

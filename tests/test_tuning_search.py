@@ -148,6 +148,17 @@ def test_search_meets_spec_improves_and_is_deterministic():
         assert r1.weights[name] == pytest.approx(10.0**value)
 
 
+def test_a_larger_budget_extends_the_same_search():
+    # What benchmarks/search_budget.py relies on: the budget only stops the search, so the first
+    # n evaluations of a longer one are a budget-n search's and its best can only be lower.
+    short = tune_weights(Harness(), LOOP_SPEC, START, BOUNDS, max_evaluations=9, seed=3)
+    long = tune_weights(Harness(), LOOP_SPEC, START, BOUNDS, max_evaluations=30, seed=3)
+    assert short.n_evaluations == 9 and long.n_evaluations > 9
+    assert long.history[:9] == short.history
+    assert short.objective == min(j for _, j in long.history[:9])
+    assert long.objective < short.objective
+
+
 @pytest.mark.parametrize("method", ["nelder-mead", "powell", "differential_evolution"])
 def test_alternative_methods_improve(method):
     r = tune_weights(Harness(), LOOP_SPEC, START, BOUNDS, max_evaluations=40, seed=0,

@@ -21,6 +21,7 @@ from airpath.control.base import Controller
 from airpath.engine.model import OUT
 from airpath.engine.params import EngineParams
 from airpath.engine.plant import make_plant
+from airpath.engine.steady_state import equilibrium
 from airpath.units import PA_PER_BAR
 
 
@@ -58,6 +59,17 @@ class Sensors:
 
 # the plant outputs the loop reads (an FMU plant reads no others)
 READ = ("p_im_bar", "x_egr", "lambda")
+
+
+def start_state(params: EngineParams, traj: pd.DataFrame) -> np.ndarray | None:
+    """The plant state (NX,) `run_closed_loop` starts ``traj`` from without ``x0``: the
+    equilibrium of its first sample's operating point and feed-forward; None for a black-box
+    plant (it starts itself). For loops that run the same trajectory many times."""
+    if getattr(params, "black_box", False):
+        return None
+    first = traj.iloc[0]
+    return equilibrium(params, float(first["speed_rpm"]), float(first["fuel_mm3"]),
+                       float(first["u_egr_ff_pct"]), float(first["u_vgt_ff_pct"])).x
 
 
 def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Controller,

@@ -82,7 +82,7 @@ class CycleWindow:
     """One window: its trajectory rows (warm-up included), the mask of scored samples and of
     scored samples inside the region, feed-forward only's run over it (the reference of the
     errors) and the causal limit's trajectory over the same samples (of the travel; None:
-    feed-forward only's)."""
+    feed-forward only's); the plant state every run over it starts from."""
 
     start_s: float
     traj: pd.DataFrame
@@ -90,6 +90,7 @@ class CycleWindow:
     in_region: np.ndarray   # (n,) bool, a subset of scored
     reference: pd.DataFrame | None = None
     limit: pd.DataFrame | None = None
+    x0: np.ndarray | None = None   # (NX,) the plant's start (None: the plant starts itself)
 
 
 def choose_windows(traj: pd.DataFrame, region_of_sample: np.ndarray, region: int,

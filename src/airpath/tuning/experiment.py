@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from airpath.closed_loop import run_closed_loop, step_trajectory
+from airpath.closed_loop import run_closed_loop, start_state, step_trajectory
 from airpath.control.base import Controller, FeedForwardOnly
 from airpath.engine.params import EngineParams
 from airpath.engine.steady_state import equilibrium
@@ -186,8 +186,8 @@ def make_evaluate(params: EngineParams, cases: list[StepCase],
         steps = list(per_point.values())
         if not cycle_windows:
             return steps
-        runs = [run_closed_loop(params, w.traj, make_controller(weights), dt_s, substeps)
-                for w in cycle_windows]
+        runs = [run_closed_loop(params, w.traj, make_controller(weights), dt_s, substeps,
+                                x0=w.x0) for w in cycle_windows]
         stats = window_stats(runs, list(cycle_windows), *x_bounds, dt_s=dt_s)
         return Evaluation(steps, cycle_score(stats, ff_stats, cycle_cfg, travel_ref))
 
@@ -209,7 +209,9 @@ def prepare_cycle_windows(params: EngineParams, traj: pd.DataFrame, region_of_sa
     activity[i0:i0 + len(seg)] = tracking_activity(ff)
     windows = choose_windows(traj, region_of_sample, region, cycle_cfg, activity=activity)
     for w in windows:
-        w.reference = run_closed_loop(params, w.traj, FeedForwardOnly(), dt_s, substeps)
+        w.x0 = start_state(params, w.traj)   # once: each candidate's run starts there
+        w.reference = run_closed_loop(params, w.traj, FeedForwardOnly(), dt_s, substeps,
+                                      x0=w.x0)
     if limit is not None:
         limit_runs(windows, limit)
     return windows
