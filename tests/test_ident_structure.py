@@ -175,3 +175,38 @@ def test_a_table_of_two_structures_needs_the_structure_named():
     assert LPVModel.from_table(both, structure="delayed").structure == TRUE
     assert LPVModel.from_table(both, structure="first_order").structure.spec == \
         "na1_egrd0t1_vgtd0t1"
+
+
+def _rate_predict_one_start(A, B, x, dU, k, horizon):
+    """The rate-based recursion from one start, one addition at a time in the kernel's order."""
+    na, nx = A.shape[0], A.shape[1]
+    hist = [list(x[k - a]) for a in range(na + 1)]
+    for j in range(horizon):
+        new = []
+        for i in range(nx):
+            acc = hist[0][i]
+            for c in range(B.shape[1]):
+                acc += B[i, c] * dU[k + j, c]
+            for a in range(na):
+                for jj in range(nx):
+                    acc += A[a, i, jj] * (hist[a][jj] - hist[a + 1][jj])
+            new.append(acc)
+        hist = [new] + hist[:-1]
+    return hist[0]
+
+
+@pytest.mark.parametrize("per_start", [False, True])
+def test_rate_predictions_of_interleaved_starts_equal_each_start_alone_bit_for_bit(per_start):
+    rng = np.random.default_rng(3)
+    na, n, horizon = 2, 400, 30
+    x = rng.normal(size=(n, 2))
+    U = rng.normal(size=(n, 3))
+    starts = np.r_[np.arange(na, 40), np.arange(41, n - horizon, 7)]   # not a multiple of lanes
+    shape = (starts.size,) if per_start else ()
+    A = 0.3 * rng.normal(size=(*shape, na, 2, 2))
+    B = rng.normal(size=(*shape, 2, 3))
+    pred = rate_predict(A, B, x, U, starts, horizon)
+    dU = np.diff(U, axis=0, prepend=np.nan)
+    for s, k in enumerate(starts):
+        A_k, B_k = (A[s], B[s]) if per_start else (A, B)
+        assert list(pred[s]) == _rate_predict_one_start(A_k, B_k, x, dU, k, horizon)
