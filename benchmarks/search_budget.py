@@ -98,6 +98,9 @@ def main() -> None:
                            lpv_table=read_parquet(res / f"lpv/model_{model}.parquet"), **inputs)
         return results[-1]
 
+    def best_at(row, n):   # a search that stopped early keeps its best
+        return row["best_after_n"][min(n, len(row["best_after_n"])) - 1]
+
     rows, t0 = [], time.perf_counter()
     for name in pairs:
         model, region = name.split("_")
@@ -111,15 +114,13 @@ def main() -> None:
                      "against_weights_here": float(scored.objective), "best_after_n": best})
         print(f"{name}: other run {other['objective']:.6g}, its weights here "
               f"{scored.objective:.6g}; best after 20 / {len(best)} evaluations "
-              f"{best[min(20, len(best)) - 1]:.6g} / {best[-1]:.6g}", flush=True)
+              f"{best_at(rows[-1], 20):.6g} / {best[-1]:.6g}", flush=True)
     wall_s = time.perf_counter() - t0
 
     by_budget = {}
     for n in range(1, args.budget + 1):
-        above_run = [r["pair"] for r in rows if r["best_after_n"][min(n, len(r["best_after_n"]))
-                                                                   - 1] > r["against_objective"]]
-        above_pt = [r["pair"] for r in rows if r["best_after_n"][min(n, len(r["best_after_n"]))
-                                                                  - 1] > r["against_weights_here"]]
+        above_run = [r["pair"] for r in rows if best_at(r, n) > r["against_objective"]]
+        above_pt = [r["pair"] for r in rows if best_at(r, n) > r["against_weights_here"]]
         by_budget[n] = {"above_other_objective": above_run,
                         "above_other_weights_here": above_pt}
         if n >= 20:

@@ -64,7 +64,8 @@ READ = ("p_im_bar", "x_egr", "lambda")
 def start_state(params: EngineParams, traj: pd.DataFrame) -> np.ndarray | None:
     """The plant state (NX,) `run_closed_loop` starts ``traj`` from without ``x0``: the
     equilibrium of its first sample's operating point and feed-forward; None for a black-box
-    plant (it starts itself). For loops that run the same trajectory many times."""
+    plant (it starts itself). Computed once, it saves the solve in loops that run the same
+    trajectory many times."""
     if getattr(params, "black_box", False):
         return None
     first = traj.iloc[0]
@@ -97,7 +98,9 @@ def run_closed_loop(params: EngineParams, traj: pd.DataFrame, controller: Contro
     # The targets with the last one repeated P times: row k..k+P is a view, not a copy.
     ref_pv = np.vstack([ref, np.repeat(ref[-1:], n_pv, axis=0)]) if n_pv > 0 else ref
     plant = make_plant(params, transient=True, dt_s=dt_s, substeps=substeps)
-    state = (plant.start(speed[0], fuel[0], ff[0, 0], ff[0, 1]) if x0 is None
+    if x0 is None:
+        x0 = start_state(params, traj)
+    state = (plant.start(speed[0], fuel[0], ff[0, 0], ff[0, 1]) if x0 is None   # a black box
              else plant.new_state(x0))
     y = np.empty(len(OUT))
     i_p, i_x, i_lam = OUT["p_im_pa"], OUT["x_egr"], OUT["lambda"]
