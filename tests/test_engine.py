@@ -6,7 +6,17 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from airpath.engine.model import NX, OUT, PARAM_NAMES, evaluate
+from airpath.engine.model import (
+    DERIVED_NAMES,
+    N_PARAMS,
+    NX,
+    OUT,
+    PARAM_NAMES,
+    RC_POW_1GA,
+    RC_POW_GA1,
+    RC_POW_IG,
+    evaluate,
+)
 from airpath.engine.params import (
     EngineParams,
     build_params,
@@ -26,8 +36,17 @@ POINTS = [(800, 10, 40, 70), (1200, 50, 30, 75), (2000, 60, 25, 68), (2800, 90, 
 def test_parameter_vector_covers_every_field(params):
     assert set(PARAM_NAMES) == {f.name for f in fields(EngineParams)}
     v = params.to_vector()
-    assert v.shape == (len(PARAM_NAMES),)
+    assert v.shape == (N_PARAMS,) == (len(PARAM_NAMES) + len(DERIVED_NAMES),)
     assert v[PARAM_NAMES.index("V_d")] == params.V_d
+
+
+def test_the_constant_powers_follow_the_parameters_they_are_powers_of(params):
+    for p in (params, params.with_overrides({"r_c": 15.5, "gamma_a": 1.36, "gamma_c": 1.32})):
+        v = p.to_vector()
+        assert v[RC_POW_IG] == p.r_c ** (1.0 - p.gamma_c)
+        assert v[RC_POW_GA1] == p.r_c ** (p.gamma_a - 1.0)
+        assert v[RC_POW_1GA] == p.r_c ** (1.0 - p.gamma_a)
+    assert params.to_vector()[RC_POW_IG] != v[RC_POW_IG]
 
 
 def test_rescaling_keeps_wall_conductance_of_published_pipe(root, params):

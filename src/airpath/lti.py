@@ -13,6 +13,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from airpath import kernel_cache  # noqa: F401  (before the first njit: docs/numba-cache-key.md)
+
 
 @numba.njit(cache=True, inline="always")
 def _next_row(A, B, dx, U, k, i):  # pragma: no cover - compiled

@@ -11,7 +11,7 @@ actuator commands u_egr [% open] and u_vgt [% open].
 Case I (``transient=False``): the walls are algebraic, at the steady state of their heat
 balances for the present gas conditions, and their states are not integrated. Case II
 (``transient=True``): the walls are states. Both share every steady state by construction.
-The parameter vector p comes from ``EngineParams.to_vector`` (field order, PARAM_INDEX).
+The parameter vector p comes from ``EngineParams.to_vector`` (PARAM_NAMES, then DERIVED_NAMES).
 """
 
 from __future__ import annotations
@@ -21,9 +21,11 @@ import math
 import numba as nb
 import numpy as np
 
+from airpath import kernel_cache  # noqa: F401  (before the first njit: docs/numba-cache-key.md)
+
 # Parameter order of the vector the kernels read (EngineParams.to_vector follows it). It is
-# spelled out here, not imported, because numba's on-disk cache only notices changes to the file
-# that defines a kernel: every compiled function and every constant it freezes lives in this file.
+# spelled out here, not imported, so that every compiled function and every constant it freezes
+# lives in this file.
 PARAM_NAMES = (
     "c_pa",
     "c_pe",
@@ -109,6 +111,11 @@ PARAM_NAMES = (
     "piston_speed_scale",
 )
 _P = {name: i for i, name in enumerate(PARAM_NAMES)}
+# Powers of parameters alone, after PARAM_NAMES in the same vector: the right-hand side took
+# three pow() calls for them at each evaluation (docs/plant-constant-powers.md).
+DERIVED_NAMES = ("r_c^(1-gamma_c)", "r_c^(gamma_a-1)", "r_c^(1-gamma_a)")
+N_PARAMS = len(PARAM_NAMES) + len(DERIVED_NAMES)
+RC_POW_IG, RC_POW_GA1, RC_POW_1GA = range(len(PARAM_NAMES), N_PARAMS)
 
 
 NX = 10
@@ -232,6 +239,18 @@ def turbine_c_m(w_t, p):
 
 
 @_jit
+def kernel_parameters(values):
+    """The vector the kernels read, (N_PARAMS,): values (PARAM_NAMES order) and DERIVED_NAMES
+    after them, computed by the same compiled pow() the right-hand side called for them."""
+    p = np.empty(N_PARAMS)
+    p[: values.size] = values
+    p[RC_POW_IG] = p[R_C_CR] ** (1.0 - p[GAMMA_C])
+    p[RC_POW_GA1] = p[R_C_CR] ** (p[GAMMA_A] - 1.0)
+    p[RC_POW_1GA] = p[R_C_CR] ** (1.0 - p[GAMMA_A])
+    return p
+
+
+@_jit
 def rhs(x, n_e, u_delta, u_egr_cmd, u_vgt_cmd, p, transient, dx, y):
     """Evaluate dx/dt (written into dx, (NX,)) and the algebraic outputs (into y, (NY,)).
 
@@ -258,7 +277,7 @@ def rhs(x, n_e, u_delta, u_egr_cmd, u_vgt_cmd, p, transient, dx, y):
     w_ig = (
         p[ETA_IGCH]
         * min(1.0, lam)
-        * (1.0 - p[R_C_CR] ** (1.0 - p[GAMMA_C]))
+        * (1.0 - p[RC_POW_IG])
         * u_delta
         * p[Q_HV]
         * 1.0e-6
@@ -271,7 +290,7 @@ def rhs(x, n_e, u_delta, u_egr_cmd, u_vgt_cmd, p, transient, dx, y):
 
     # --- exhaust temperature: fixed point in x_r and T_1 -----------------------------------
     pi_e = p_em / p_im
-    rc_g = p[R_C_CR] ** (gam_a - 1.0)
+    rc_g = p[RC_POW_GA1]
     x_r = 0.0
     t_1 = t_im
     t_e = t_im
@@ -283,7 +302,7 @@ def rhs(x, n_e, u_delta, u_egr_cmd, u_vgt_cmd, p, transient, dx, y):
         t_e = (
             p[ETA_SC]
             * pi_e ** (1.0 - 1.0 / gam_a)
-            * p[R_C_CR] ** (1.0 - gam_a)
+            * p[RC_POW_1GA]
             * x_p ** (1.0 / gam_a - 1.0)
             * (q_in * ((1.0 - p[X_CV]) / p[C_PA] + p[X_CV] / p[C_VA]) + t_1 * rc_g)
         )

@@ -129,10 +129,12 @@ class EngineParams:
     piston_speed_scale: float
 
     def to_vector(self) -> np.ndarray:
-        """Values in the order the compiled kernels read them (model.PARAM_NAMES)."""
-        from airpath.engine.model import PARAM_NAMES
+        """The vector the compiled kernels read, (model.N_PARAMS,): the fields in
+        model.PARAM_NAMES order, then the constant powers model.DERIVED_NAMES."""
+        from airpath.engine.model import PARAM_NAMES, kernel_parameters
 
-        return np.array([getattr(self, name) for name in PARAM_NAMES], dtype=np.float64)
+        return kernel_parameters(
+            np.array([getattr(self, name) for name in PARAM_NAMES], dtype=np.float64))
 
     def with_overrides(
         self, overrides: dict[str, float], source: str = "overrides"

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from airpath import kernel_cache  # noqa: F401  (before the first njit: docs/numba-cache-key.md)
 from airpath.mpc.kernels import column_rest, equality_duals, slack_duals
 
 # A bound's dual counts as of the wrong sign beyond this (scaled cost, of order 1).

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from airpath import kernel_cache  # noqa: F401  (before the first njit: docs/numba-cache-key.md)
 from airpath.errors import InputError, nested_section
 
 ESTIMATORS = ("kalman", "difference")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from airpath import kernel_cache  # noqa: F401  (before the first njit: docs/numba-cache-key.md)
 from airpath.mpc.estimator import kf_predict
 from airpath.mpc.kernels import (
     exact_duals,

@@ -57,6 +57,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
+from airpath import kernel_cache  # noqa: F401  (before the first njit: docs/numba-cache-key.md)
 from airpath.engine.linearize import INPUT_SCALE_PCT, STATE_SCALE, input_lags
 from airpath.engine.model import NX, NY, OUT, series_batch, series_one
 from airpath.engine.params import EngineParams
