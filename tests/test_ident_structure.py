@@ -163,7 +163,7 @@ def test_a_table_of_two_structures_needs_the_structure_named():
     import pandas as pd
 
     from airpath.errors import InputError
-    from airpath.ident.experiments import fill_absent_coefficients
+    from airpath.lpv import fill_absent_coefficients
 
     first = LPVModel(np.array([1000.0, 2000.0]), np.array([20.0, 60.0]),
                      np.broadcast_to(A_TRUE[0], (2, 2, 2, 2)), np.full((2, 2, 2, 2), 0.001),

@@ -17,6 +17,7 @@ several structures of the same model (column ``structure``).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -325,3 +326,10 @@ class LPVModel:
         ns, nf = self.A_lags.shape[:2]
         return np.array([[np.max(np.abs(np.linalg.eigvals(companion(self.A_lags[i, j]))))
                           for j in range(nf)] for i in range(ns)])
+
+
+def fill_absent_coefficients(table: pd.DataFrame) -> pd.DataFrame:
+    """A table of several structures has the union of their coefficient columns; a regressor
+    that a structure does not have has coefficient 0 in it (not NaN)."""
+    coef = [c for c in table.columns if re.match(r"^(A\d?|B)_\d\d(_lag\d+)?$", c)]
+    return table.fillna({c: 0.0 for c in coef})

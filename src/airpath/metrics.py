@@ -48,7 +48,6 @@ from typing import Protocol
 
 import numpy as np
 import pandas as pd
-from scipy.ndimage import uniform_filter1d
 
 from airpath.errors import InputError
 
@@ -172,7 +171,11 @@ def step_metrics(
         y0_val = float(y0) if y0 is not None else math.nan
         return _invalid(STATUS_NONFINITE, y0_val, y1, window_s)
 
-    ys = uniform_filter1d(yv, int(smooth_samples), mode="nearest") if smooth_samples > 1 else yv
+    ys = yv
+    if smooth_samples > 1:
+        from scipy.ndimage import uniform_filter1d  # here: most jobs never smooth (0.3 s import)
+
+        ys = uniform_filter1d(yv, int(smooth_samples), mode="nearest")
     if y0 is None:
         # From the raw response: a centred average would mix post-step samples into y0.
         pre = (t >= t_step - float(pre_window_s) - 1e-12) & (np.arange(t.size) < k_step)

@@ -4,10 +4,9 @@ import numpy as np
 import pandas as pd
 
 from airpath.errors import InputError
-from airpath.ident.experiments import fill_absent_coefficients
 from airpath.io import read_parquet, write_parquet
 from airpath.logs import run_logged
-from airpath.lpv import LPVModel
+from airpath.lpv import LPVModel, fill_absent_coefficients
 
 
 def main(log, smk):

@@ -9,7 +9,6 @@ Models and their data (the study's Section II.B):
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -24,6 +23,7 @@ from airpath.ident.arx import fit_arx_lstsq
 from airpath.ident.excitation import random_step_inputs
 from airpath.ident.point import IdentConfig, identify_point
 from airpath.ident.select import PointData, neighbour_prior, select_structure
+from airpath.lpv import fill_absent_coefficients
 from airpath.structure import ModelStructure
 from airpath.study import EXPERIMENT_INPUTS, model_spec
 
@@ -192,10 +192,3 @@ def identify_grid(data: pd.DataFrame, steady: pd.DataFrame, model: str, config: 
             if progress is not None:
                 progress(len(rows), n_total)
     return fill_absent_coefficients(pd.DataFrame(rows))
-
-
-def fill_absent_coefficients(table: pd.DataFrame) -> pd.DataFrame:
-    """A table of several structures has the union of their coefficient columns; a regressor
-    that a structure does not have has coefficient 0 in it (not NaN)."""
-    coef = [c for c in table.columns if re.match(r"^(A\d?|B)_\d\d(_lag\d+)?$", c)]
-    return table.fillna({c: 0.0 for c in coef})
