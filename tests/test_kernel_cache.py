@@ -1,6 +1,7 @@
 """Numba's on-disk cache recompiles a kernel when a kernel it calls from another file changes
 (airpath.kernel_cache)."""
 
+import ast
 import importlib
 import inspect
 import os
@@ -95,3 +96,27 @@ def test_the_stamp_covers_the_files_that_import_numba_and_only_those(tmp_path):
     assert kernel_cache.compiled_sources_stamp.__wrapped__(tmp_path) == first
     (tmp_path / "a.py").write_text(textwrap.dedent("import numba\nX = 1\n"))
     assert kernel_cache.compiled_sources_stamp.__wrapped__(tmp_path) != first
+
+
+def test_compiled_code_reads_imported_names_only_from_stamped_modules():
+    """A kernel freezes the globals it reads: those it imports from another airpath module must
+    come from a module in the stamp (one that imports numba), or an edit of them is missed."""
+    root = kernel_cache.PACKAGE_ROOT
+    sources = {".".join(p.relative_to(root.parent).with_suffix("").parts): p.read_text()
+               for p in root.rglob("*.py")}
+    missed, kernels = [], 0
+    for module, text in sources.items():
+        tree = ast.parse(text)
+        imported = {alias.asname or alias.name: node.module for node in tree.body
+                    if isinstance(node, ast.ImportFrom)
+                    and (node.module or "").startswith("airpath") for alias in node.names}
+        for node in tree.body:
+            decorators = [ast.unparse(d) for d in getattr(node, "decorator_list", [])]
+            if isinstance(node, ast.FunctionDef) and any(
+                    "njit" in d or d == "_jit" for d in decorators):
+                kernels += 1
+                missed += [f"{module}.{node.name} reads {n.id} from {imported[n.id]}"
+                           for n in ast.walk(node) if isinstance(n, ast.Name) and n.id in imported
+                           and "numba" not in sources.get(imported[n.id], "")]
+    assert kernels >= 40
+    assert not missed, missed
