@@ -24,8 +24,8 @@ import numpy as np
 from airpath import kernel_cache  # noqa: F401  (before the first njit: docs/numba-cache-key.md)
 
 # Parameter order of the vector the kernels read (EngineParams.to_vector follows it). It is
-# spelled out here, not imported, so that every compiled function and every constant it freezes
-# lives in this file.
+# spelled out here, not imported: params.py does not import numba, so an edit there would not
+# reach the kernels' cache stamp (airpath.kernel_cache).
 PARAM_NAMES = (
     "c_pa",
     "c_pe",
@@ -243,7 +243,7 @@ def kernel_parameters(values):
     """The vector the kernels read, (N_PARAMS,): values (PARAM_NAMES order) and DERIVED_NAMES
     after them, computed by the same compiled pow() the right-hand side called for them."""
     p = np.empty(N_PARAMS)
-    p[: values.size] = values
+    p[:RC_POW_IG] = values   # one value per PARAM_NAMES entry (a size error otherwise)
     p[RC_POW_IG] = p[R_C_CR] ** (1.0 - p[GAMMA_C])
     p[RC_POW_GA1] = p[R_C_CR] ** (p[GAMMA_A] - 1.0)
     p[RC_POW_1GA] = p[R_C_CR] ** (1.0 - p[GAMMA_A])
