@@ -5,7 +5,9 @@ right-hand side interpreted by Python (numba's py_func), run in the same process
 
 Last line: JSON with single_realtime_factor (simulated s per wall s, one engine, 600 s),
 batch_realtime_factor (engine-seconds per wall second, 99 points x 60 s together), and the
-baseline's numbers. Targets: >= 200 and >= 500 on the 2-core machine.
+baseline's numbers; speedup_vs_baseline is the median over the repeats of one engine's ratio to
+the interpreted right-hand side timed right after it (2 s simulated). Targets: >= 200 and
+>= 500 on the 2-core machine.
 """
 
 from __future__ import annotations
@@ -19,15 +21,40 @@ import time
 
 import numpy as np
 
+from airpath.engine.model import OUTPUT_NAMES
+
 sys.path.insert(0, os.path.dirname(__file__))
 from _small_study import engine  # noqa: E402
+
+BASELINE_STEPS = 100  # controller periods (2 s simulated) per repeat
+
+
+def interpreted_rk4_s(py_rhs, params, plant, x0, steps: int) -> float:
+    """Wall seconds of ``steps`` controller periods of the plant's RK4 with the right-hand side
+    interpreted by Python (numba's py_func), from state x0 at 1600 rpm, 40 mm^3."""
+    p = params.to_vector()
+    x = x0.copy()
+    k = np.empty((4, x.size))
+    y = np.empty(len(OUTPUT_NAMES))
+    h = plant.h
+    fuel_mg = 40.0 * params.fuel_density
+    u_vgt_open = 100 - 65 * 0.8
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for _ in range(plant.substeps):
+            py_rhs(x, 1600.0, fuel_mg, 30.0, u_vgt_open, p, True, k[0], y)
+            py_rhs(x + 0.5 * h * k[0], 1600.0, fuel_mg, 30.0, u_vgt_open, p, True, k[1], y)
+            py_rhs(x + 0.5 * h * k[1], 1600.0, fuel_mg, 30.0, u_vgt_open, p, True, k[2], y)
+            py_rhs(x + h * k[2], 1600.0, fuel_mg, 30.0, u_vgt_open, p, True, k[3], y)
+            x = x + h / 6 * (k[0] + 2 * k[1] + 2 * k[2] + k[3])
+    return time.perf_counter() - t0
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    from airpath.engine.model import NX, NY, rhs
+    from airpath.engine.model import rhs
     from airpath.engine.simulate import Plant
     from airpath.engine.steady_state import equilibria, equilibrium
 
@@ -39,12 +66,19 @@ def main() -> None:
     egr = np.clip(30.0 + np.cumsum(rng.normal(0, 0.3, n)), 5, 60)
     vgt = np.clip(65.0 + np.cumsum(rng.normal(0, 0.3, n)), 20, 90)
     plant.simulate(plant.new_state(ss.x), np.full(10, 1600.0), 40.0, 30.0, 65.0)  # compile/load
-    single = []
+    # The machine's speed drifts within seconds: each repeat times the compiled engine and the
+    # interpreted baseline back to back, and the ratio is the median of those pairs' ratios.
+    single, baseline = [], []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         plant.simulate(plant.new_state(ss.x), np.full(n, 1600.0), 40.0, egr, vgt)
         single.append(time.perf_counter() - t0)
+        baseline.append(interpreted_rk4_s(rhs.py_func, params, plant, ss.x, BASELINE_STEPS))
     single_rtf = 600.0 / statistics.median(single)
+    py_rtf = BASELINE_STEPS * plant.dt_s / statistics.median(baseline)
+    # wall per simulated second, interpreted / compiled, for each back-to-back pair
+    ratio = statistics.median((b / (BASELINE_STEPS * plant.dt_s)) / (s / 600.0)
+                              for s, b in zip(single, baseline, strict=True))
 
     g = cfg["grid"]
     S, F = np.meshgrid(g["speed_rpm"], g["fuel_mm3"], indexing="ij")
@@ -60,34 +94,17 @@ def main() -> None:
         batch.append(time.perf_counter() - t0)
     batch_rtf = x0.shape[0] * 60.0 / statistics.median(batch)
 
-    # Baseline: the same RK4 step with the right-hand side interpreted by Python.
-    py_rhs = rhs.py_func
-    p = params.to_vector()
-    x = ss.x.copy()
-    k = np.empty((4, NX))
-    y = np.empty(NY)
-    h = plant.h
-    steps = 200  # 1 s of simulated time (4 sub-steps per 20 ms period)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        for _ in range(plant.substeps):
-            py_rhs(x, 1600.0, 40.0 * params.fuel_density, 30.0, 100 - 65 * 0.8, p, True, k[0], y)
-            py_rhs(x + 0.5 * h * k[0], 1600.0, 33.2, 30.0, 48.0, p, True, k[1], y)
-            py_rhs(x + 0.5 * h * k[1], 1600.0, 33.2, 30.0, 48.0, p, True, k[2], y)
-            py_rhs(x + h * k[2], 1600.0, 33.2, 30.0, 48.0, p, True, k[3], y)
-            x = x + h / 6 * (k[0] + 2 * k[1] + 2 * k[2] + k[3])
-    py_time = time.perf_counter() - t0
-    py_rtf = steps * plant.dt_s / py_time
     print(f"single engine, 600 s: median {statistics.median(single):.3f} s wall "
           f"-> {single_rtf:.0f}x real time (target >= 200)")
     print(f"batch of {x0.shape[0]} points, 60 s: median {statistics.median(batch):.3f} s wall "
           f"-> {batch_rtf:.0f} engine-s per s (target >= 500)")
-    print(f"baseline python_rhs (same RK4, interpreted right-hand side): {py_rtf:.1f}x real time")
+    print(f"baseline python_rhs (same RK4, interpreted right-hand side): {py_rtf:.1f}x real time; "
+          f"one engine {ratio:.0f}x the baseline (median of {args.repeats} back-to-back pairs)")
     print(json.dumps({
         "single_realtime_factor": single_rtf, "batch_realtime_factor": batch_rtf,
         "baseline": "python_rhs", "baseline_realtime_factor": py_rtf,
-        "speedup_vs_baseline": single_rtf / py_rtf, "repeats": args.repeats,
-        "single_wall_s": single, "batch_wall_s": batch,
+        "speedup_vs_baseline": ratio, "repeats": args.repeats,
+        "single_wall_s": single, "baseline_wall_s": baseline, "batch_wall_s": batch,
     }))
 
 
