@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from airpath.engine.model import OUTPUT_NAMES
+from airpath.units import vgt_closed_to_open_pct
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _small_study import engine  # noqa: E402
@@ -38,7 +39,7 @@ def interpreted_rk4_s(py_rhs, params, plant, x0, steps: int) -> float:
     y = np.empty(len(OUTPUT_NAMES))
     h = plant.h
     fuel_mg = 40.0 * params.fuel_density
-    u_vgt_open = 100 - 65 * 0.8
+    u_vgt_open = vgt_closed_to_open_pct(65.0)
     t0 = time.perf_counter()
     for _ in range(steps):
         for _ in range(plant.substeps):

@@ -56,7 +56,7 @@ def install(root: Path = PACKAGE_ROOT) -> None:
     """Put the stamped locators for files under root ahead of numba's own (idempotent). The
     order numba uses stays: NUMBA_CACHE_DIR if set, else the source's __pycache__, else the
     user-wide cache."""
-    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl   # numba >= 0.61 / older
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl   # its name in older numba
     classes = impl._locator_classes
     if any(getattr(c, "package_root", None) == root for c in classes):
         return
