@@ -4,16 +4,22 @@ from __future__ import annotations
 
 import base64
 import json
+import os
+import subprocess
+import sys
 
 import pytest
 
+from airpath.logs import CPU_FIELD
 from airpath.report.study_time import (
     critical_path,
+    logged_cpu_s,
     main,
     read_jobs,
     read_records,
     run_span_s,
     stage_times,
+    summary_lines,
 )
 
 HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
@@ -106,3 +112,45 @@ def test_relative_record_paths_are_the_working_folders(tmp_path, monkeypatch):
     jobs = read_jobs(files, root, read_records(meta))
     assert [j.rule for j in jobs] == ["b", "a"]   # sorted by benchmark path
     assert [j.name for j in critical_path(jobs)] == ["plant/a", "ident/b"]
+
+
+BURN = "import time\nt = time.process_time()\nwhile time.process_time() - t < {s}: pass\n"
+
+
+def test_a_jobs_log_counts_its_own_and_its_childrens_cpu(tmp_path):
+    """run_logged's last line: the CPU of the process and of the children it waited for. A
+    process burns 0.3 s itself and 0.4 s in a child; Snakemake's sampling would see neither
+    (the job ends before its first 0.5 s sample)."""
+    log = tmp_path / "logs" / "plant" / "a.log"
+    job = ("import subprocess, sys, time\n"
+           "from airpath.logs import run_logged\n"
+           "def work(logger):\n"
+           f"    exec({BURN.format(s=0.3)!r})\n"
+           f"    subprocess.run([sys.executable, '-c', {BURN.format(s=0.4)!r}], check=True)\n"
+           f"run_logged('a', {str(log)!r}, work)\n")
+    t0 = os.times()
+    subprocess.run([sys.executable, "-c", job], check=True, capture_output=True)
+    t1 = os.times()
+    cpu_s = logged_cpu_s(log)
+    assert cpu_s is not None and cpu_s >= 0.7 - 0.02
+    # no more than the test's own count of that process tree (rounded to 0.1 s in the log)
+    assert cpu_s <= (t1.children_user + t1.children_system
+                     - t0.children_user - t0.children_system) + 0.05
+    assert logged_cpu_s(tmp_path / "missing.log") is None
+
+
+def test_the_cpu_is_the_logs_where_it_gives_one(tmp_path):
+    res = tmp_path / "results"
+    root = res / "benchmarks"
+    files = [bench(root, "ident/model_A.tsv", 28.8, 14.4),   # sampled at 15 s
+             bench(root, "plant/b.tsv", 3.0, 2.0)]            # its log says nothing
+    log = res / "logs" / "ident" / "model_A.log"
+    log.parent.mkdir(parents=True)
+    log.write_text("12:00:00 airpath.identify INFO identify done in 26.0 s "
+                   f"({CPU_FIELD.format(27.96)})\n")
+    jobs = {j.name: j for j in read_jobs(files, root)}
+    assert jobs["ident/model_A"].cpu_s == pytest.approx(28.0)   # the log's 28.0 s, not 14.4
+    assert not jobs["ident/model_A"].cpu_sampled
+    assert jobs["plant/b"].cpu_s == pytest.approx(2.0) and jobs["plant/b"].cpu_sampled
+    lines = summary_lines(list(jobs.values()), [])
+    assert "30 s of CPU" in lines[0] and lines[1].startswith("1 of the jobs' logs give no CPU")

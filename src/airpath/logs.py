@@ -4,9 +4,13 @@ and a progress reporter that writes percent-done lines."""
 from __future__ import annotations
 
 import logging
+import os
 import sys
 import time
 from pathlib import Path
+
+#: The end-of-job line's CPU field, as airpath.report.study_time reads it back.
+CPU_FIELD = "CPU {:.1f} s since the process started"
 
 
 def get_logger(name: str, log_path: str | Path | None = None) -> logging.Logger:
@@ -45,9 +49,18 @@ class Progress:
                              time.perf_counter() - self.t0)
 
 
+def process_cpu_s() -> float:
+    """CPU time [s] (user + system) of this process, all its threads, since it started,
+    plus that of the child processes it has waited for."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def run_logged(name: str, log_path: str | Path | None, fn, *args, **kwargs):
     """Run ``fn(logger, *args, **kwargs)``; an exception is written to the log before it
-    propagates (so the job fails with a non-zero exit and the log says why)."""
+    propagates (so the job fails with a non-zero exit and the log says why). The last line
+    gives the work's wall time and the process's CPU time (``process_cpu_s``, imports
+    included)."""
     logger = get_logger(name, log_path)
     t0 = time.perf_counter()
     try:
@@ -55,5 +68,6 @@ def run_logged(name: str, log_path: str | Path | None, fn, *args, **kwargs):
     except Exception:
         logger.exception("%s failed", name)
         raise
-    logger.info("%s done in %.1f s", name, time.perf_counter() - t0)
+    logger.info("%s done in %.1f s (%s)", name, time.perf_counter() - t0,
+                CPU_FIELD.format(process_cpu_s()))
     return result

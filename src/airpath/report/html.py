@@ -622,8 +622,10 @@ def render_report(findings: Sequence[Finding], tables: Mapping[str, pd.DataFrame
         "<h2 id=versions>Package versions</h2>",
         html_table(pd.DataFrame({"package": list(versions), "version": list(versions.values())})),
         "<h2 id=run-times>Run times</h2>",
-        "<p class=small>Sums of the wall and CPU times of each stage's jobs, from Snakemake's "
-        "benchmark files (benchmarks/&lt;stage&gt;/). Jobs run in parallel, so the wall time of "
+        "<p class=small>Sums of the wall and CPU times of each stage's jobs: the wall from "
+        "Snakemake's benchmark files (benchmarks/&lt;stage&gt;/), the CPU as each job counted "
+        "it at its end (its log's last line; Snakemake's sampled cpu_time stops at its last "
+        "sample, up to 30 s early). Jobs run in parallel, so the wall time of "
         "the run is shorter than the total; critical_path_s is the stage's share of the chain "
         "of dependent jobs with the largest summed wall time (<code>python -m "
         "airpath.report.study_time</code> prints the same).</p>",

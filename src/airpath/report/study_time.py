@@ -3,7 +3,11 @@ critical path, the chain of dependent jobs with the largest summed wall time (wh
 study's wall time however many cores run it).
 
 A job is its benchmark file ``benchmarks/<stage>/<job>.tsv`` (tab-separated, ``s`` wall and
-``cpu_time`` [s]). Its dependencies and start and end come from the workflow's job records
+``cpu_time`` [s]). Its CPU time is the job's own count, the last line its log
+``logs/<stage>/<job>.log`` writes (airpath.logs.run_logged); only where the log has none, the
+benchmark's ``cpu_time``, which is Snakemake's last sample of the job's processes (every 0.5 s
+for the first 15 s, then every 30 s: up to 30 s short, docs/study-time-cpu.md). Its
+dependencies and start and end come from the workflow's job records
 (JSON files, one per output, with ``rule``, ``input``, ``log``, ``starttime`` and
 ``endtime`` [s since the epoch]: Snakemake writes them below ``.snakemake/metadata``), joined on
 the job's log file ``logs/<stage>/<job>.log``, which every rule of the study writes beside its
@@ -19,22 +23,29 @@ import base64
 import json
 import math
 import os
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
+from airpath.logs import CPU_FIELD
+
+_CPU_LINE = re.compile(re.escape(CPU_FIELD).replace(re.escape("{:.1f}"), r"([0-9.]+)"))
+
 
 @dataclass
 class Job:
-    """One job: name ``<stage>/<job>``, wall and CPU time [s], rule, start and end [s since the
-    epoch; NaN without a record], input and output files (normalised paths)."""
+    """One job: name ``<stage>/<job>``, wall and CPU time [s] (``cpu_sampled``: the CPU is
+    Snakemake's sample, a lower bound, not the job's own count), rule, start and end [s since
+    the epoch; NaN without a record], input and output files (normalised paths)."""
 
     name: str
     stage: str
     wall_s: float
     cpu_s: float
+    cpu_sampled: bool = False
     rule: str = ""
     start_s: float = math.nan
     end_s: float = math.nan
@@ -80,21 +91,36 @@ def read_records(metadata_dir: str | os.PathLike) -> dict[str, dict]:
     return out
 
 
+def logged_cpu_s(log: str | os.PathLike) -> float | None:
+    """The CPU time [s] a job's log gives on its last line that has one (airpath.logs
+    .run_logged); None without such a line or log."""
+    try:
+        found = _CPU_LINE.findall(Path(log).read_text(errors="replace"))
+    except OSError:
+        return None
+    return float(found[-1]) if found else None
+
+
 def read_jobs(benchmarks: list[str | os.PathLike], benchmarks_dir: str | os.PathLike,
               records: dict[str, dict] | None = None) -> list[Job]:
     """The jobs of the benchmark files below ``benchmarks_dir`` (its sibling ``logs`` holds the
-    logs), with their records (``read_records``) where there are any."""
+    logs, and the CPU times ``logged_cpu_s`` reads), with their records (``read_records``)
+    where there are any."""
     root = Path(benchmarks_dir)
     logs = root.parent / "logs"
     jobs = []
     for path in sorted(Path(p) for p in benchmarks):
         rel = path.relative_to(root)
         bench = pd.read_csv(path, sep="\t")
+        log = logs / rel.with_suffix(".log")
+        cpu_s = logged_cpu_s(log)
         job = Job(name=str(rel.with_suffix("")),
                   stage=rel.parts[0] if len(rel.parts) > 1 else rel.stem,
                   wall_s=float(bench["s"].sum()),
-                  cpu_s=float(pd.to_numeric(bench["cpu_time"], errors="coerce").fillna(0).sum()))
-        rec = (records or {}).get(_norm(str(logs / rel.with_suffix(".log"))))
+                  cpu_s=cpu_s if cpu_s is not None else float(
+                      pd.to_numeric(bench["cpu_time"], errors="coerce").fillna(0).sum()),
+                  cpu_sampled=cpu_s is None)
+        rec = (records or {}).get(_norm(str(log)))
         if rec is not None:
             job.rule, job.inputs, job.outputs = rec["rule"], rec["inputs"], rec["outputs"]
             if math.isfinite(rec["start"]) and math.isfinite(rec["end"]):
@@ -164,11 +190,15 @@ def run_span_s(jobs: list[Job]) -> float:
 def summary_lines(jobs: list[Job], path: list[Job]) -> list[str]:
     """The run's span, CPU total and the critical path, as sentences."""
     cpu = sum(j.cpu_s for j in jobs)
+    sampled = sum(j.cpu_sampled for j in jobs)
     span = run_span_s(jobs)
     lines = [f"{len(jobs)} jobs, {cpu:.0f} s of CPU; first start to last end "
              + (f"{span:.0f} s ({span / 60:.1f} min)" if math.isfinite(span) else "unknown")
              + " (the study's wall time when one run made every job; after partial reruns, "
              "the span of the runs)."]
+    if sampled:
+        lines.append(f"{sampled} of the jobs' logs give no CPU time: theirs is Snakemake's "
+                     "last sample (a lower bound, up to 30 s short a job).")
     if path:
         t = sum(j.wall_s for j in path)
         lines.append(f"Critical path {t:.0f} s: " + " -> ".join(
