@@ -95,7 +95,13 @@ def test_the_stamp_covers_the_files_that_import_numba_and_only_those(tmp_path):
     (tmp_path / "b.py").write_text("x = 2\n")
     assert kernel_cache.compiled_sources_stamp.__wrapped__(tmp_path) == first
     (tmp_path / "a.py").write_text(textwrap.dedent("import numba\nX = 1\n"))
-    assert kernel_cache.compiled_sources_stamp.__wrapped__(tmp_path) != first
+    second = kernel_cache.compiled_sources_stamp.__wrapped__(tmp_path)
+    assert second != first
+    # a file that names numba without importing it (the report's package versions) stays out
+    (tmp_path / "b.py").write_text('VERSIONS = ("numpy", "numba")  # import numba: not here\n')
+    assert kernel_cache.compiled_sources_stamp.__wrapped__(tmp_path) == second
+    (tmp_path / "b.py").write_text("x = 1\nif x:\n    from numba.core import types\n")
+    assert kernel_cache.compiled_sources_stamp.__wrapped__(tmp_path) != second
 
 
 def test_compiled_code_reads_imported_names_only_from_stamped_modules():
@@ -117,6 +123,7 @@ def test_compiled_code_reads_imported_names_only_from_stamped_modules():
                 kernels += 1
                 missed += [f"{module}.{node.name} reads {n.id} from {imported[n.id]}"
                            for n in ast.walk(node) if isinstance(n, ast.Name) and n.id in imported
-                           and "numba" not in sources.get(imported[n.id], "")]
+                           and not kernel_cache.imports_numba(
+                               sources.get(imported[n.id], "").encode())]
     assert kernels >= 40
     assert not missed, missed

@@ -12,21 +12,31 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import re
 from pathlib import Path
 
 from numba.core import caching
 
 PACKAGE_ROOT = Path(__file__).resolve().parent
 
+# A line that imports numba or one of its modules; a file that only names numba (the report's
+# package versions) is not compiled, and editing it must keep the cache.
+_IMPORTS_NUMBA = re.compile(rb"^[ \t]*(?:import|from)[ \t]+numba\b", re.MULTILINE)
+
+
+def imports_numba(text: bytes) -> bool:
+    """Whether a module's source (bytes) imports numba or one of its modules."""
+    return _IMPORTS_NUMBA.search(text) is not None
+
 
 @functools.cache
 def compiled_sources_stamp(root: Path = PACKAGE_ROOT) -> str:
-    """SHA-256 over the relative path and bytes of every .py file under root that mentions
+    """SHA-256 over the relative path and bytes of every .py file under root that imports
     numba (the files whose code or constants are compiled)."""
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
         text = path.read_bytes()
-        if b"numba" in text:
+        if imports_numba(text):
             digest.update(path.relative_to(root).as_posix().encode())
             digest.update(b"\0")
             digest.update(text)
